@@ -15,6 +15,7 @@ from relaff_drake.errors import UserError
 
 # name -> (module, one-line help). Add a command by adding a line here and a module.
 COMMANDS: dict[str, tuple[str, str]] = {
+    "learn": ("relaff_drake.commands.learn", "fit the affordance model from exploration data, write a DC program"),
 }
 
 

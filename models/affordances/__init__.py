@@ -1,0 +1,1 @@
+"""The hand-checked transition clauses and the learned affordance programs (DC dialect)."""

@@ -1,0 +1,80 @@
+"""Maximum-likelihood fits of the Linear Conditional Gaussian of the paper's Figure 9.
+
+For one configuration of the discrete parents, a continuous child X with continuous parents Y is
+    X | Y = y  ~  N(M + W^T y, sigma^2)
+(the paper's section 4.2, after Lauritzen). The ML estimates are least squares for (M, W) and the
+mean squared residual for sigma^2 (divide by n, not n - p: that is what maximum likelihood gives,
+and what BNT, which the paper used, returns).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+# A perfect fit (noise-free synthetic data, or two identical samples) would give variance 0, which
+# no Gaussian clause can carry; 1e-4 cm^2 is a 0.1 mm standard deviation, below anything we measure.
+MIN_VARIANCE = 1e-4
+# A clause is fitted on at least this many samples per parameter (mean, weights and variance all
+# count). The issue's hard floor is 1 per parameter; 2 keeps the variance estimate from collapsing.
+SAMPLES_PER_PARAMETER = 2
+
+
+@dataclass(frozen=True)
+class LinearGaussian:
+    """N(intercept + weights . y, variance); ``weights`` is empty for a plain Gaussian."""
+
+    intercept: float
+    weights: tuple[float, ...]
+    variance: float
+    n: int  # samples it was fitted on (0 for a generated/mirrored one: see its source)
+
+    @property
+    def n_params(self) -> int:
+        return 1 + len(self.weights) + 1
+
+    def mean(self, y: np.ndarray | None = None) -> np.ndarray | float:
+        """The mean for continuous parents ``y`` (shape (N, len(weights))), or the intercept."""
+        if not self.weights:
+            return self.intercept if y is None else np.full(len(y), self.intercept)
+        return self.intercept + np.asarray(y, float) @ np.asarray(self.weights)
+
+    def log_likelihood(self, x: np.ndarray, y: np.ndarray | None = None) -> np.ndarray:
+        r = np.asarray(x, float) - self.mean(y)
+        return -0.5 * (np.log(2 * math.pi * self.variance) + r * r / self.variance)
+
+
+def required_samples(n_params: int) -> int:
+    return SAMPLES_PER_PARAMETER * n_params
+
+
+def fit_gaussian(x: np.ndarray) -> LinearGaussian | None:
+    """ML Gaussian of samples ``x``; None when there are too few samples for its 2 parameters."""
+    x = np.asarray(x, float)
+    if len(x) < required_samples(2):
+        return None
+    return LinearGaussian(float(x.mean()), (), max(float(x.var()), MIN_VARIANCE), len(x))
+
+
+def fit_linear_gaussian(x: np.ndarray, y: np.ndarray) -> LinearGaussian | None:
+    """ML linear Gaussian of ``x`` (N,) given parents ``y`` (N, k).
+
+    Returns None when there are fewer samples than ``required_samples(k + 2)`` or the parents do not
+    vary enough to determine the weights (rank-deficient design), so the caller pools instead.
+    """
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
+    k = y.shape[1] if y.ndim == 2 else 1
+    if len(x) < required_samples(k + 2):
+        return None
+    y = y.reshape(len(x), k)
+    design = np.column_stack([np.ones(len(x)), y])
+    coef, _, rank, sv = np.linalg.lstsq(design, x, rcond=None)
+    # Condition check: a near-constant parent makes its weight arbitrary.
+    if rank < k + 1 or sv[-1] < 1e-6 * sv[0]:
+        return None
+    resid = x - design @ coef
+    return LinearGaussian(float(coef[0]), tuple(float(c) for c in coef[1:]),
+                          max(float(np.mean(resid**2)), MIN_VARIANCE), len(x))

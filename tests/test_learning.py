@@ -1,0 +1,162 @@
+"""Learning on synthetic data from a known LCG: recovery, symmetry, pooling, the written program."""
+
+import re
+
+import numpy as np
+import pytest
+
+from relaff_drake.cli import main
+from relaff_drake.learning.dcwriter import TRANSITION_DC, num, transition_include, write_program
+from relaff_drake.learning.lcg import fit_gaussian, fit_linear_gaussian, required_samples
+from relaff_drake.learning.model import MIRROR, OWN, POOL_ALL, POOL_SEC, PRIOR, learn
+from relaff_drake.learning.schema import write_rows
+from relaff_drake.learning.synthetic import EQUATION_1, PUSH15, TAP10, synthetic_rows
+
+
+def test_linear_gaussian_recovers_known_parameters():
+    rng = np.random.default_rng(0)
+    y = rng.uniform(-10, 10, (5000, 2))
+    x = 7.05 + 0.57 * y[:, 0] + 0.02 * y[:, 1] + rng.normal(0, np.sqrt(0.41), 5000)
+    fit = fit_linear_gaussian(x, y)
+    assert fit.intercept == pytest.approx(7.05, abs=0.03)
+    assert fit.weights == pytest.approx((0.57, 0.02), abs=0.005)
+    assert fit.variance == pytest.approx(0.41, rel=0.05)  # the variance, not the sd
+    g = fit_gaussian(x[:4])
+    assert g.variance == pytest.approx(np.var(x[:4]))  # ML: divide by n
+
+
+def test_too_few_samples_or_a_constant_parent_is_not_fitted():
+    assert fit_gaussian([1.0, 2.0, 3.0]) is None  # 2 parameters need 4 samples
+    y = np.column_stack([np.arange(7.0), np.arange(7.0) ** 2])
+    assert fit_linear_gaussian(np.arange(7.0), y) is None  # 4 parameters need 8
+    y = np.column_stack([np.arange(20.0), np.ones(20)])
+    assert fit_linear_gaussian(np.arange(20.0), y) is None  # distY never varies: its weight is arbitrary
+    assert required_samples(4) == 8
+
+
+def test_learning_recovers_equation_1_and_its_region():
+    rows = synthetic_rows(TAP10, 1500, seed=1)
+    model = learn(rows, truth=True)
+    am = model.actions[("tap", 10.0, "right")]
+    pm = am.pairs[("sprism", "sprism")]
+    assert pm.displX.source == OWN
+    d = pm.displX.dist
+    c0, cx, cy, var = EQUATION_1
+    assert d.intercept == pytest.approx(c0, abs=0.25)
+    assert d.weights == pytest.approx((cx, cy), abs=0.03)
+    assert d.variance == pytest.approx(var, rel=0.15)
+    # The true region is the geometric one of the two prisms: DX in (4, 14), DY in +-8.5.
+    (lo, hi), (ylo, yhi) = TAP10.region("sprism", "sprism")
+    assert pm.region.source == OWN
+    assert pm.region.dx == pytest.approx((lo, hi), abs=0.4)
+    assert pm.region.dy == pytest.approx((ylo, yhi), abs=0.4)
+    fx, fy = am.main["sprism"]
+    assert fx.dist.intercept == pytest.approx(TAP10.main_x[0], abs=0.1)
+    assert fx.dist.variance == pytest.approx(TAP10.main_x[1], rel=0.15)
+    assert fy.dist.intercept == pytest.approx(TAP10.main_y[0], abs=0.1)
+
+
+def test_left_arm_is_the_mirror_of_the_right():
+    model = learn(synthetic_rows(TAP10, 600, seed=2) + synthetic_rows(PUSH15, 300, seed=3, first_episode=600),
+                  truth=True)
+    for kind, param in (("tap", 10.0), ("push", 15.0)):
+        right, left = model.actions[(kind, param, "right")], model.actions[(kind, param, "left")]
+        rx, ry = right.pairs[("sprism", "sprism")].displX, right.pairs[("sprism", "sprism")].displY
+        lx, ly = left.pairs[("sprism", "sprism")].displX, left.pairs[("sprism", "sprism")].displY
+        assert lx.source == MIRROR
+        # Mirror: a secondary at (DX, DY) under the left arm moves like one at (-DX, DY) under the
+        # right, with displX negated.
+        for dx, dy in ((6.0, 1.5), (-3.0, 12.0)):
+            assert lx.dist.mean(np.array([[dx, dy]]))[0] == pytest.approx(-rx.dist.mean(np.array([[-dx, dy]]))[0])
+            assert ly.dist.mean(np.array([[dx, dy]]))[0] == pytest.approx(ry.dist.mean(np.array([[-dx, dy]]))[0])
+        assert lx.dist.variance == rx.dist.variance
+        rr, lr = right.pairs[("sprism", "sprism")].region, left.pairs[("sprism", "sprism")].region
+        assert lr.dx == (-rr.dx[1], -rr.dx[0]) and lr.dy == rr.dy
+        assert left.main["sprism"][0].dist.intercept == -right.main["sprism"][0].dist.intercept
+        assert left.main["sprism"][1].dist.intercept == right.main["sprism"][1].dist.intercept
+    assert ("push", 15.0, "both") not in model.actions  # nothing two-arm in the data, nothing invented
+
+
+def test_equation_1_mirror_is_the_correct_one_not_the_papers_misprint(tmp_path):
+    rows = synthetic_rows(TAP10, 1500, seed=1)
+    text = write_program(learn(rows, truth=True), tmp_path / "m.dc", "test")
+    clause = re.search(r"displX\(S\):t ~ gaussian\(Mu, [^)]*\) := action\(tap\(M, left, 10\)\), shape\(M, sprism\), "
+                       r"shape\(S, sprism\),.*?Mu is ([^.]+\.\d+) ([+-]) ([\d.]+) \* DX ([+-]) ([\d.]+) \* DY\.",
+                       text, re.S)
+    assert clause, "left-arm Equation 1 clause missing"
+    c0, sx, cx, sy, cy = clause.groups()
+    assert float(c0) == pytest.approx(-7.05, abs=0.25)
+    assert sx == "+" and float(cx) == pytest.approx(0.57, abs=0.03)  # +0.57*DX (the paper prints -)
+    assert sy == "-"
+
+
+def test_sparse_configurations_are_pooled_and_say_so(tmp_path):
+    # Plenty of sprism-on-sprism data, only 3 rows of sprism-on-bprism, none with a main lbar.
+    rows = synthetic_rows(TAP10, 400, seed=4)
+    rows += synthetic_rows(TAP10, 3, seed=5, pairs=(("sprism_b", "bprism_a"),), first_episode=400)
+    model = learn(rows, truth=True)
+    am = model.actions[("tap", 10.0, "right")]
+    sparse = am.pairs[("sprism", "bprism")]
+    assert sparse.n_own == 3
+    assert sparse.displX.source == POOL_SEC and sparse.displX.dist.n >= required_samples(4)
+    assert sparse.displX.n_own < sparse.displX.dist.n
+    assert sparse.region.source == POOL_SEC
+    # Pooled in geometry-normalised coordinates: the region of the pair is shifted by its sizes (a
+    # bprism is deeper in y), not copied.
+    own = am.pairs[("sprism", "sprism")].region
+    assert sparse.region.dx == pytest.approx(own.dx)
+    assert sparse.region.dy[1] > own.dy[1] + 2
+    lbar = am.pairs[("lbar", "sprism")]
+    assert lbar.n_own == 0 and lbar.displX.source == POOL_ALL
+    assert am.main["lbar"][0].source != OWN
+    # Every fitted clause, pooled or not, has at least 2 samples per parameter.
+    for a in model.actions.values():
+        for p in a.pairs.values():
+            for f in (p.displX, p.displY):
+                assert f is None or f.dist.n >= required_samples(f.dist.n_params)
+    text = write_program(model, tmp_path / "m.dc", "test")
+    assert "pooled over secondary shapes (this configuration alone: n=" in text
+    assert "pooled over all shape pairs" in text
+
+
+def test_no_interaction_data_falls_back_to_the_geometric_prior():
+    # 10 rows, the secondary never inside reach: no region can be learned.
+    rows = [r for r in synthetic_rows(TAP10, 200, seed=6) if abs(r.distY_true) > 12][:10]
+    model = learn(rows, truth=True)
+    pm = model.actions[("tap", 10.0, "right")].pairs[("sprism", "sprism")]
+    assert pm.region.source == PRIOR
+    assert pm.region.dx == pytest.approx((4.0, 14.0))  # the paper's hand-written bounds
+    assert pm.displX is None and "too few samples" in pm.note
+
+
+def test_written_program_has_the_dialect_and_a_comment_per_clause(tmp_path):
+    rows = synthetic_rows(TAP10, 200, seed=7) + synthetic_rows(PUSH15, 100, seed=8, first_episode=200)
+    text = write_program(learn(rows), tmp_path / "x" / "learned.dc", "relaff learn x.csv")
+    lines = text.splitlines()
+    assert "% Produced by: relaff learn x.csv" in lines
+    # Written outside models/affordances/: transition.dc is copied in, so the file stands alone.
+    assert "coordX(O):t+1 ~ val(X) := coordX(O):t ~= X, \\+ displX(O):t ~= _." in lines
+    clause_starts = [i for i, l in enumerate(lines) if re.match(r"(displ[XY]|approx_ok)\(", l)]
+    assert clause_starts
+    for i in clause_starts:
+        assert lines[i - 1].startswith("% ") and ("n=" in lines[i - 1] or "prior" in lines[i - 1]
+                                                 or MIRROR in lines[i - 1]), lines[i - 1]
+    assert "gaussian(Mu, " in text and "+ -" not in text and "- -" not in text
+    nextto = "\n".join(transition_include(TRANSITION_DC.parent / "default.dc"))
+    assert ":- include('transition.dc')." in nextto
+
+
+def test_numbers_print_as_dc_literals():
+    assert [num(v) for v in (7.0, -0.00001, 0.41, -7.05, 12.34567)] == ["7", "0", "0.41", "-7.05", "12.3457"]
+
+
+def test_learn_command_writes_a_program(tmp_path, capsys):
+    csv = tmp_path / "data.csv"
+    write_rows(csv, synthetic_rows(TAP10, 120, seed=9, perception_sd=0.3))
+    out = tmp_path / "learned.dc"
+    assert main(["learn", str(csv), "--out", str(out)]) == 0
+    said = capsys.readouterr().out
+    assert "mirrored 1 for the left arm" in said and str(out) in said
+    assert "action(tap(M, left, 10))" in out.read_text()
+    assert main(["learn", str(tmp_path / "missing.csv")]) == 2
+    assert "cannot read" in capsys.readouterr().err
