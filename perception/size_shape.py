@@ -1,0 +1,93 @@
+"""Object size as in the paper (§3.1, Figure 5), and the shape that follows from it.
+
+The paper fits to each region the ellipse with the same second moments, maps the two ends of its
+major axis to 3D through the disparity and takes their distance. Two corrections make that a
+measurement of the object rather than of the ellipse:
+
+- the same-moment ellipse of a rectangle of length L has a major axis of 2L/sqrt(3) (the variance
+  of a uniform segment is L^2/12, of a uniform ellipse's axis a^2/4), so the distance is scaled by
+  sqrt(3)/2;
+- the ellipse's ends lie outside the region, where the disparity belongs to the table behind; the
+  disparity at the ends is taken from a straight-line fit of the region's own disparity along the
+  axis (a planar face has disparity linear in the image).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from perception.camera import StereoRig
+from perception.stereo import points_from_disparity
+
+ELLIPSE_TO_RECTANGLE = np.sqrt(3.0) / 2.0
+MIN_DISPARITY_SAMPLES = 6
+
+
+@dataclass(frozen=True)
+class MomentEllipse:
+    centre: np.ndarray   # (2,) px
+    major: np.ndarray    # (2,) unit direction of the major axis
+    a: float             # semi-major axis (px)
+    b: float             # semi-minor axis (px)
+
+    def ends(self) -> np.ndarray:
+        return np.array([self.centre - self.a * self.major, self.centre + self.a * self.major])
+
+
+def moment_ellipse(mask: np.ndarray) -> MomentEllipse | None:
+    """The ellipse with the region's normalised second central moments (None for an empty region)."""
+    m = cv2.moments(mask, binaryImage=True)
+    if m["m00"] < 1:
+        return None
+    c = np.array([m["m10"] / m["m00"], m["m01"] / m["m00"]])
+    cov = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / m["m00"]
+    w, v = np.linalg.eigh(cov)
+    # A uniform ellipse with semi-axis a has variance a^2 / 4 along it.
+    return MomentEllipse(c, v[:, 1], 2.0 * np.sqrt(max(w[1], 0.0)), 2.0 * np.sqrt(max(w[0], 0.0)))
+
+
+def paper_size_cm(mask_left: np.ndarray, disp: np.ndarray, rig: StereoRig) -> tuple[float | None, MomentEllipse | None]:
+    """The object's size (cm) from the left-eye region and the disparity map, or None.
+
+    Returns:
+        (size_cm, ellipse): size None when fewer than MIN_DISPARITY_SAMPLES valid disparities lie
+        along the major axis.
+    """
+    e = moment_ellipse(mask_left)
+    if e is None:
+        return None, None
+    h, w = mask_left.shape
+    t = np.arange(-e.a, e.a + 0.5, 1.0)
+    # Samples on the major axis and on two lines beside it (a third of the minor axis away).
+    offsets = (0.0, -e.b / 3.0, e.b / 3.0)
+    normal = np.array([-e.major[1], e.major[0]])
+    ts, ds = [], []
+    for off in offsets:
+        uv = e.centre + off * normal + t[:, None] * e.major
+        ui, vi = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
+        ok = (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
+        ui, vi, tt = ui[ok], vi[ok], t[ok]
+        inside = mask_left[vi, ui] > 0
+        dd = disp[vi[inside], ui[inside]]
+        good = np.isfinite(dd)
+        ts.append(tt[inside][good])
+        ds.append(dd[good])
+    ts, ds = np.concatenate(ts), np.concatenate(ds)
+    if len(ts) < MIN_DISPARITY_SAMPLES:
+        return None, e
+    # A robust straight line d(t): least squares, then again without points > 2.5 MAD off.
+    A = np.column_stack([np.ones_like(ts), ts])
+    coef = np.linalg.lstsq(A, ds, rcond=None)[0]
+    r = ds - A @ coef
+    mad = np.median(np.abs(r - np.median(r))) * 1.4826 + 1e-3
+    keep = np.abs(r) < 2.5 * mad + 0.25
+    if keep.sum() >= MIN_DISPARITY_SAMPLES:
+        coef = np.linalg.lstsq(A[keep], ds[keep], rcond=None)[0]
+    d_ends = coef[0] + coef[1] * np.array([-e.a, e.a])
+    if np.any(d_ends <= 1.0):
+        return None, e
+    p = points_from_disparity(rig, e.ends(), d_ends)
+    return float(np.linalg.norm(p[1] - p[0]) * 100.0 * ELLIPSE_TO_RECTANGLE), e
