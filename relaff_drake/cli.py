@@ -15,6 +15,9 @@ from relaff_drake.errors import UserError
 
 # name -> (module, one-line help). Add a command by adding a line here and a module.
 COMMANDS: dict[str, tuple[str, str]] = {
+    "scenes": ("relaff_drake.commands.scenes", "write a scene list of starting configurations for the evaluation"),
+    "eval": ("relaff_drake.commands.eval", "run the closed loop on a scene list: results.json, Table 8, Figure 13"),
+    "report": ("relaff_drake.commands.report", "docs/results.md from result folders of `relaff eval`"),
     "learn": ("relaff_drake.commands.learn", "fit the affordance model from exploration data, write a DC program"),
 }
 

@@ -1,0 +1,107 @@
+"""docs/results.md from result folders (issue 7, item 6): the tables, the figures, the machines
+and the exact commands, so anyone can rerun what is reported."""
+
+from __future__ import annotations
+
+import shlex
+from pathlib import Path
+
+from relaff_drake.errors import UserError
+from relaff_drake.evaluation.faults import Faults
+from relaff_drake.evaluation.figures import faults_figure, figure13
+from relaff_drake.evaluation.resultdir import ResultDir, load_result_dir, machine_info
+from relaff_drake.evaluation.tables import cells_table, objects_label, table8
+
+
+def _label(d: ResultDir) -> str:
+    c = d.config
+    faults = Faults.from_dict(c.get("faults", {}))
+    return f"{d.world} world, {c.get('perception', '?')} perception, faults: {faults}"
+
+
+def _perfect_world_for(d: ResultDir, models: list[ResultDir]) -> ResultDir | None:
+    """The model-world run on the same scene list (else the first model-world run)."""
+    same = [m for m in models if m.run.get("scenes_sha256") == d.run.get("scenes_sha256")]
+    return (same or models or [None])[0]
+
+
+def _pct(v) -> str:
+    return "-" if v is None else f"{100 * v:.1f}"
+
+
+def _faults_table(rows: list[tuple[str, ResultDir]]) -> str:
+    counts = sorted({int(n) for _, d in rows for n in d.summary["by_objects"]})
+    head = ["Run", "Faults"] + [objects_label(n) for n in counts] + ["All goals", "Episodes", "Raised", "Timed out"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, d in rows:
+        s = d.summary
+        cols = [f"`{name}`", str(Faults.from_dict(d.config.get("faults", {})))]
+        cols += [_pct(s["by_objects"].get(str(n), {}).get("goal_success", {}).get("mean")) for n in counts]
+        cols += [_pct(s["all_goals"]["goal_success"]["mean"]), str(s["episodes"]), str(s["errors"]),
+                 str(s["timeouts"])]
+        lines.append("| " + " | ".join(cols) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _machine(m: dict | None) -> str:
+    if not m:
+        return "not recorded"
+    return f"{m.get('cpu')}, {m.get('cores')} cores, {m.get('platform')}, Python {m.get('python')}"
+
+
+def write_results_doc(dirs: list[str | Path], out: str | Path, argv: list[str] | None = None) -> Path:
+    """Write the results page ``out`` for the result folders ``dirs``; figures go to
+    ``<out stem>_figures/`` beside it. Returns the page's path.
+
+    Raises:
+        UserError: a folder that is not a result folder, or two folders with the same name.
+    """
+    runs = [load_result_dir(p) for p in dirs]
+    names = [r.path.name for r in runs]
+    if len(set(names)) != len(names):
+        raise UserError(f"result folders must have distinct names, got {names}")
+    out = Path(out)
+    fig_dir = out.parent / f"{out.stem}_figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    models = [r for r in runs if r.world == "model"]
+
+    parts = ["# Evaluation results\n",
+             "Generated from result folders of `relaff eval`; do not edit by hand, regenerate with:\n",
+             f"    {shlex.join(argv) if argv else 'relaff report ' + ' '.join(map(str, dirs))}\n",
+             f"Report written on: {_machine(machine_info())}.\n",
+             "Criteria as in the paper's section 6.3: goal success; motor skills success (every "
+             "action's effect within what exploration observed); perceptual skills success (every "
+             "perceived centre and size within ±2 cm of the truth). Standard deviations are over the "
+             "goal means, as in the paper's Table 8.\n"]
+    for r in runs:
+        parts.append(f"## `{r.path.name}`: {_label(r)}\n")
+        if not r.complete:
+            parts.append(f"**Incomplete run**: {len(r.records)} of {r.run.get('n_scenes')} episodes finished.\n")
+        pw = _perfect_world_for(r, models) if r.world == "physics" else None
+        parts.append(table8(r.summary, pw.summary if pw else None))
+        if pw:
+            parts.append(f"\nPerfect world row from `{pw.path.name}`.\n")
+        parts.append("\n" + cells_table(r.summary))
+        fig = figure13(r.summary, fig_dir / f"{r.path.name}_figure13.png",
+                       title=f"{r.path.name}: {_label(r)}")
+        parts.append(f"\n![Figure 13, {r.path.name}]({fig.relative_to(out.parent).as_posix()})\n")
+        plan = r.summary["plan_seconds"]["all"]
+        if plan["count"]:
+            parts.append(f"Planning steps: {plan['count']}, median {plan['median']:.3g} s, max {plan['max']:.3g} s. ")
+        parts.append(f"Episode wall time: {r.summary['episode_seconds']['total']:.1f} s in total.\n")
+        parts.append(f"Measured on: {_machine(r.run.get('machine'))}.\n\nCommands run in this folder:\n")
+        for c in r.run.get("commands", []) or [{"command": "not recorded"}]:
+            parts.append(f"    {c['command']}" + (f"    # {c['started_utc']}, git {c.get('git')}" if "started_utc" in c else ""))
+        parts.append("")
+
+    faulted = [r for r in runs if not Faults.from_dict(r.config.get("faults", {})).clean]
+    if faulted:
+        clean = [r for r in runs if r.world == "physics" and r not in faulted]
+        rows = [(r.path.name, r) for r in clean + faulted]
+        parts.append("## Goal success under faults, beside the clean run\n")
+        parts.append(_faults_table(rows))
+        fig = faults_figure([(f"{n} ({Faults.from_dict(r.config.get('faults', {}))})", r.summary) for n, r in rows],
+                            fig_dir / "faults.png")
+        parts.append(f"\n![Goal success under faults]({fig.relative_to(out.parent).as_posix()})\n")
+    out.write_text("\n".join(parts) + "\n")
+    return out

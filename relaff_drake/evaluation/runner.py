@@ -1,0 +1,349 @@
+"""The resumable, parallel episode runner (issue 7, item 3).
+
+`run_episodes` runs ``episode_fn(scene, goal, options)`` on every scene of a list and appends each
+finished episode to ``DIR/episodes.jsonl`` the moment it finishes, so an interrupted run loses
+nothing and a resumed run skips what is there (keyed by scene index and seed). Episodes run in a
+process pool by default, or on Dask distributed: a `LocalCluster` of K workers, or an existing
+cluster's scheduler address. Each episode's seed comes from the run seed and the scene index only,
+so results do not depend on the backend, the number of workers or the order episodes finish in.
+
+An episode that raises, returns a malformed record or exceeds the timeout is recorded as a failure
+with the reason; the run goes on.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import logging
+import multiprocessing
+import os
+import sys
+import threading
+import time
+import traceback
+from collections import Counter, deque
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from tqdm import tqdm
+
+from relaff_drake.errors import UserError
+from relaff_drake.evaluation.faults import Faults
+from relaff_drake.evaluation.provenance import RUN_FILE, record_command
+from relaff_drake.evaluation.records import (
+    PERCEPTIONS, WORLDS, EpisodeOptions, append_record, check_episode_result, make_record,
+    read_records, record_key,
+)
+from relaff_drake.scene import Scene
+
+EpisodeFn = Callable[[Scene, int, EpisodeOptions], dict]
+EPISODES_FILE = "episodes.jsonl"
+SCENES_FILE = "scenes.json"
+# A worker process that dies (a crash in native code) takes its episode with it; the episode is
+# retried alone, and recorded as a failure when it kills its worker this many times.
+MAX_WORKER_DEATHS = 2
+
+
+class EpisodeTimeout(Exception):
+    """Raised inside an episode that ran past the run's per-episode timeout."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything that decides an episode's outcome besides its scene; a resumed run must match."""
+
+    seed: int = 0
+    max_actions: int = 4
+    world: str = "physics"
+    perception: str = "stereo"
+    faults: Faults = field(default_factory=Faults)
+    timeout_s: float | None = None
+
+    def __post_init__(self):
+        if self.world not in WORLDS:
+            raise UserError(f"world must be one of {', '.join(WORLDS)}, got {self.world!r}")
+        if self.perception not in PERCEPTIONS:
+            raise UserError(f"perception must be one of {', '.join(PERCEPTIONS)}, got {self.perception!r}")
+        if self.max_actions < 1:
+            raise UserError(f"max-actions must be at least 1, got {self.max_actions}")
+        if self.timeout_s is not None and not self.timeout_s > 0:
+            raise UserError(f"timeout must be a positive number of seconds, got {self.timeout_s}")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["faults"] = self.faults.to_dict()
+        return d
+
+    def options(self, scene_index: int) -> EpisodeOptions:
+        return EpisodeOptions(seed=episode_seed(self.seed, scene_index), max_actions=self.max_actions,
+                              world=self.world, perception=self.perception, faults=self.faults,
+                              scene_index=scene_index)
+
+
+def episode_seed(run_seed: int, scene_index: int) -> int:
+    """The seed of episode ``scene_index`` of a run: a function of the two numbers alone."""
+    return int(np.random.SeedSequence([int(run_seed), int(scene_index)]).generate_state(1)[0])
+
+
+def scenes_digest(scenes: list[Scene]) -> str:
+    text = json.dumps([s.to_dict() for s in scenes], sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+@contextmanager
+def deadline(seconds: float | None):
+    """Raise EpisodeTimeout in this thread once ``seconds`` have passed (None: no limit).
+
+    A timer thread injects the exception with PyThreadState_SetAsyncExc, which works in the main
+    thread of a pool worker and in a Dask worker's task thread alike. It takes effect at the next
+    Python bytecode: native code that never returns to Python is not interrupted.
+    """
+    if not seconds:
+        yield
+        return
+    thread_id = threading.get_ident()
+    lock = threading.Lock()
+    active = [True]
+
+    def fire():
+        with lock:
+            if active[0]:
+                ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread_id),
+                                                           ctypes.py_object(EpisodeTimeout))
+
+    timer = threading.Timer(seconds, fire)
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        with lock:
+            active[0] = False
+        timer.cancel()
+
+
+def run_one(episode_fn: EpisodeFn, scene: Scene, options: EpisodeOptions, timeout_s: float | None) -> dict:
+    """Run one episode and return its record; never raises for what the episode does."""
+    start = time.perf_counter()
+    result, status, error, tb = None, "ok", None, None
+    try:
+        try:
+            with deadline(timeout_s):
+                raw = episode_fn(scene, scene.goal, options)
+        except EpisodeTimeout:
+            raise
+        except Exception as e:  # the episode's own failure: recorded, not raised
+            status, error, tb = "error", f"{type(e).__name__}: {e}", traceback.format_exc(limit=-8)
+        else:
+            try:
+                result = check_episode_result(raw)
+            except (ValueError, TypeError) as e:
+                status, error = "error", f"bad episode record: {e}"
+    except EpisodeTimeout:
+        status, error = "timeout", f"the episode ran longer than the timeout of {timeout_s:g} s"
+    rec = make_record(options.scene_index, options.seed, scene.name, scene.goal, len(scene.objects),
+                      result=result, status=status, error=error, seconds=time.perf_counter() - start)
+    if tb:
+        rec["traceback"] = tb
+    return rec
+
+
+def _failure(scene_index: int, scene: Scene, options: EpisodeOptions, message: str) -> dict:
+    return make_record(scene_index, options.seed, scene.name, scene.goal, len(scene.objects),
+                       result=None, status="error", error=message)
+
+
+def prepare_run_dir(out_dir: Path, scenes: list[Scene], config: RunConfig, resume: bool) -> list[dict]:
+    """Create or reopen a result folder; return the episodes already finished there.
+
+    Raises:
+        UserError: the folder holds episodes and ``resume`` is False, or it holds a run with other
+            settings or scenes than these.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    run_path = out_dir / RUN_FILE
+    records = read_records(out_dir / EPISODES_FILE, repair=resume)
+    run = {"config": config.to_dict(), "scenes_sha256": scenes_digest(scenes), "n_scenes": len(scenes)}
+    if records and not resume:
+        raise UserError(f"{out_dir} already holds {len(records)} finished episodes: pass --resume to "
+                        "continue that run, or choose another --out")
+    if run_path.exists() and (records or resume):
+        old = json.loads(run_path.read_text())
+        for key in ("config", "scenes_sha256"):
+            if old.get(key) != run[key]:
+                what = "scene list" if key == "scenes_sha256" else "settings"
+                raise UserError(f"{out_dir}: cannot resume: the {what} differ from the run there "
+                                f"(there: {old.get(key)}, now: {run[key]})")
+        run = {**old, **run}
+    run_path.write_text(json.dumps(run, indent=2) + "\n")
+    (out_dir / SCENES_FILE).write_text(json.dumps([s.to_dict() for s in scenes], indent=2) + "\n")
+    seen, unique = set(), []
+    for rec in records:
+        if record_key(rec) not in seen:
+            seen.add(record_key(rec))
+            unique.append(rec)
+    return unique
+
+
+class _Progress:
+    """Appends each record to the log and advances the bar."""
+
+    def __init__(self, out_dir: Path, total: int, done: list[dict], show: bool):
+        self.path = out_dir / EPISODES_FILE
+        self.records = list(done)
+        self.bar = tqdm(total=total, initial=len(done), desc="episodes", unit="ep", file=sys.stderr,
+                        disable=not show, dynamic_ncols=True)
+        self._postfix()
+
+    def _postfix(self):
+        ok = sum(bool(r.get("success")) for r in self.records)
+        bad = sum(r.get("status") != "ok" for r in self.records)
+        self.bar.set_postfix(success=f"{ok}/{len(self.records)}", failed=bad, refresh=False)
+
+    def add(self, rec: dict):
+        append_record(self.path, rec)
+        self.records.append(rec)
+        self._postfix()
+        self.bar.update(1)
+
+    def close(self):
+        self.bar.close()
+
+
+def _run_serial(tasks, episode_fn, config, progress):
+    for i, scene, options in tasks:
+        progress.add(run_one(episode_fn, scene, options, config.timeout_s))
+
+
+def _run_pool(tasks, episode_fn, config, workers, progress):
+    """A process pool with at most ``workers`` episodes in flight, so that a dying worker is tied
+    to the episodes it was running; those are retried one at a time."""
+    pending = deque(tasks)
+    deaths: Counter = Counter()
+    ctx = multiprocessing.get_context("forkserver")
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    inflight: dict = {}
+    try:
+        while pending or inflight:
+            while pending and len(inflight) < workers:
+                suspect = deaths[pending[0][0]] > 0
+                if suspect and inflight:
+                    break  # a suspect runs alone
+                task = pending.popleft()
+                inflight[pool.submit(run_one, episode_fn, task[1], task[2], config.timeout_s)] = task
+                if suspect:
+                    break
+            finished, _ = wait(inflight, return_when=FIRST_COMPLETED)
+            broken = False
+            for fut in finished:
+                i, scene, options = inflight.pop(fut)
+                try:
+                    progress.add(fut.result())
+                except BrokenProcessPool:
+                    broken = True
+                    deaths[i] += 1
+                    if deaths[i] >= MAX_WORKER_DEATHS:
+                        progress.add(_failure(i, scene, options, "the worker process died while running "
+                                              f"this episode ({deaths[i]} times; a crash in native code?)"))
+                    else:
+                        pending.appendleft((i, scene, options))
+                except Exception as e:  # e.g. the record could not be sent back
+                    progress.add(_failure(i, scene, options, f"{type(e).__name__}: {e}"))
+            if broken:
+                for fut in list(inflight):  # the others die with the pool: run them again
+                    i, scene, options = inflight.pop(fut)
+                    deaths[i] += 1
+                    pending.appendleft((i, scene, options))
+                pool.shutdown(wait=True, cancel_futures=True)
+                pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    finally:
+        pool.shutdown(wait=not inflight, cancel_futures=True)
+
+
+def _run_dask(tasks, episode_fn, config, workers, scheduler, progress):
+    from distributed import Client, LocalCluster, as_completed
+
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError) as e:
+            raise UserError(f"cannot reach the Dask scheduler at {scheduler}: {e}") from None
+        cluster = None
+    else:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+        client = Client(cluster)
+    try:
+        futures = {}
+        for i, scene, options in tasks:
+            fut = client.submit(run_one, episode_fn, scene, options, config.timeout_s, pure=False,
+                                key=f"episode-{i}-{options.seed}")
+            futures[fut] = (i, scene, options)
+        for fut in as_completed(list(futures)):
+            i, scene, options = futures.pop(fut)
+            try:
+                progress.add(fut.result())
+            except Exception as e:  # a worker killed by this episode, or a failed transfer
+                progress.add(_failure(i, scene, options, f"{type(e).__name__}: {e}"))
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_episodes(scenes: list[Scene], episode_fn: EpisodeFn, out_dir: str | Path, *,
+                 config: RunConfig = RunConfig(), workers: int | None = None, backend: str = "process",
+                 scheduler: str | None = None, resume: bool = False, progress: bool = True,
+                 command: list[str] | None = None) -> list[dict]:
+    """Run ``episode_fn`` on every scene; return all records of the run sorted by scene index.
+
+    Args:
+        scenes: the scene list; every scene must carry a goal.
+        episode_fn: ``fn(scene, goal, options) -> dict`` (see records.py); it must be picklable
+            (a module-level function) for the process pool and Dask.
+        out_dir: the result folder; ``episodes.jsonl`` there grows by one line per finished episode.
+        config: seed, budget, world, perception, faults, per-episode timeout.
+        workers: parallel episodes (default: the number of cores); 1 with the process backend runs
+            the episodes in this process.
+        backend: "process" (a process pool) or "dask" (a Dask LocalCluster of ``workers``).
+        scheduler: a Dask scheduler address (``tcp://HOST:PORT``); implies the Dask backend.
+        resume: go on with the run already in ``out_dir``, skipping its finished episodes.
+        progress: show a tqdm bar with ETA on stderr.
+        command: the command line that started this run, kept in DIR/run.json with the machine.
+
+    Returns:
+        One record per scene (earlier ones from the log when resuming), sorted by scene index.
+    """
+    if backend not in ("process", "dask"):
+        raise UserError(f"backend must be 'process' or 'dask', got {backend!r}")
+    for i, scene in enumerate(scenes):
+        if scene.goal is None:
+            raise UserError(f"{scene.source}: scene {i} has no 'goal'; every scene of an evaluation needs one")
+    workers = workers or os.cpu_count() or 1
+    if workers < 1:
+        raise UserError(f"workers must be at least 1, got {workers}")
+    out_dir = Path(out_dir)
+    done = prepare_run_dir(out_dir, scenes, config, resume)
+    if command:
+        record_command(out_dir, command)
+    done_keys = {record_key(r) for r in done}
+    tasks = [(i, s, config.options(i)) for i, s in enumerate(scenes)
+             if (i, episode_seed(config.seed, i)) not in done_keys]
+    bar = _Progress(out_dir, len(scenes), done, progress)
+    try:
+        if scheduler or backend == "dask":
+            _run_dask(tasks, episode_fn, config, workers, scheduler, bar)
+        elif workers == 1:
+            _run_serial(tasks, episode_fn, config, bar)
+        else:
+            _run_pool(tasks, episode_fn, config, workers, bar)
+    finally:
+        bar.close()
+    return sorted(bar.records, key=lambda r: r["scene_index"])
