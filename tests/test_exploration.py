@@ -1,0 +1,63 @@
+"""The exploration run: reproducible rows, resumable without lost or duplicated rows, parallel."""
+
+import numpy as np
+import pytest
+
+from relaff_drake import exploration as ex
+from relaff_drake.cli import main
+from relaff_drake.errors import UserError
+from relaff_drake.learning.schema import read_exploration_csv
+
+
+def test_episodes_are_seeded_per_episode_and_cover_every_shape_pair():
+    a = [ex.plan_episode(7, i) for i in range(18)]
+    assert ex.plan_episode(7, 5) == a[5]  # no hidden state between episodes
+    assert ex.plan_episode(8, 5) != a[5]
+    assert {(e.scene.object("o1").shape, e.scene.object("o2").shape) for e in a} == set(ex.SHAPE_PAIRS)
+    assert all(e.action.arm in ("right", "both") for e in a)
+
+
+def test_kinematic_outcome_moves_the_secondary_only_when_in_reach():
+    rows = [ex.outcome_row(e, ex.kinematic_episode(e)) for e in (ex.plan_episode(1, i) for i in range(200))]
+    moved = np.array([abs(r.displX_sec_true) + abs(r.displY_sec_true) > 0 for r in rows])
+    assert 0.25 < moved.mean() < 0.7  # the placement aims at about half interacting
+    for r in rows:
+        stroke = (r.displX_main_true, r.displY_main_true)
+        assert stroke == pytest.approx((r.param, 0.0) if r.action == "tap" else (0.0, r.param))
+        assert abs(r.distX - r.distX_true) < 10 * ex.KINEMATIC_SEEN_SD_CM
+
+
+def test_interrupted_run_resumes_without_lost_or_duplicated_rows(tmp_path, monkeypatch):
+    full = tmp_path / "full.csv"
+    ex.run_exploration(25, 3, full, simulator="kinematic", progress=False)
+    calls = []
+
+    def flaky(ep):
+        calls.append(ep.index)
+        if len(calls) == 11:
+            raise KeyboardInterrupt  # Ctrl-C in the middle of the run
+        return ex.kinematic_episode(ep)
+
+    monkeypatch.setattr(ex, "load_simulator", lambda name: flaky if name == "flaky" else ex.kinematic_episode)
+    part = tmp_path / "part.csv"
+    with pytest.raises(KeyboardInterrupt):
+        ex.run_exploration(25, 3, part, simulator="flaky", progress=False)
+    assert len(read_exploration_csv(part)) == 10
+    with part.open("a") as f:
+        f.write("10,3,o1,sprism_a,spri")  # and the last write was cut off
+    with pytest.raises(UserError, match="exists: continue it with --resume"):
+        ex.run_exploration(25, 3, part, simulator="kinematic", progress=False)
+    with pytest.raises(UserError, match="was written with --seed 3"):
+        ex.run_exploration(25, 4, part, resume=True, simulator="kinematic", progress=False)
+    ex.run_exploration(25, 3, part, resume=True, simulator="kinematic", progress=False)
+    assert part.read_text() == full.read_text()
+
+
+def test_workers_give_the_same_file(tmp_path):
+    one, two = tmp_path / "one.csv", tmp_path / "two.csv"
+    assert main(["explore", "--actions", "12", "--seed", "5", "--out", str(one), "--simulator", "kinematic",
+                 "--no-progress"]) == 0
+    assert main(["explore", "--actions", "12", "--seed", "5", "--out", str(two), "--simulator", "kinematic",
+                 "--no-progress", "--workers", "2"]) == 0
+    assert one.read_text() == two.read_text()
+    assert [r.episode for r in read_exploration_csv(two)] == list(range(12))
