@@ -46,7 +46,8 @@ def figure13(summary: dict, path: str | Path, title: str = "") -> Path:
         top = 105 if scale == 100.0 else max([v for s in series.values() for v in s if v is not None] + [1]) * 1.15
         _grouped_bars(ax, [f"Goal {g}" for g in goals], series, (0, top))
         ax.set_ylabel(label)
-    axes.flat[0].legend(loc="lower left", fontsize=8)
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(counts), fontsize=9)
     fig.suptitle(title or f"Performance over goals by number of objects ({summary['episodes']} episodes)")
     path = Path(path)
     fig.savefig(path, dpi=110)
@@ -63,10 +64,10 @@ def faults_figure(rows: list[tuple[str, dict]], path: str | Path) -> Path:
         vals = [s["by_objects"].get(str(n), {}).get("goal_success", {}).get("mean") for n in counts]
         vals.append(s["all_goals"]["goal_success"]["mean"])
         series[label] = [None if v is None else 100 * v for v in vals]
-    fig, ax = plt.subplots(figsize=(9, 4.5), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(11, 4.5), constrained_layout=True)
     _grouped_bars(ax, groups, series, (0, 105))
     ax.set_ylabel("Goal success (%)")
-    ax.legend(fontsize=8, loc="lower left")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.set_title("Goal success, clean and under faults")
     path = Path(path)
     fig.savefig(path, dpi=110)

@@ -1,0 +1,169 @@
+"""Summary statistics, Table 8, Figure 13 and docs/results.md on hand-made episode records."""
+
+import json
+
+import pytest
+
+from relaff_drake.errors import UserError
+from relaff_drake.evaluation.faults import Faults, parse_faults
+from relaff_drake.evaluation.records import append_record, make_record
+from relaff_drake.evaluation.results_doc import write_results_doc
+from relaff_drake.evaluation.resultdir import write_results
+from relaff_drake.evaluation.summary import summarize
+from relaff_drake.evaluation.tables import table8
+
+# The paper's Table 8 goal successes, per goal, for 2, 3 and 6 objects (10 configurations each):
+# rows 72.5 (9.57), 57.5 (17.07), 55 (23.8).
+PAPER_SUCCESSES = {2: (8, 7, 8, 6), 3: (8, 6, 5, 4), 6: (8, 7, 4, 3)}
+
+
+def paper_like_records(error_cell=None):
+    """120 records reproducing the paper's goal-success pattern; actions = goal number, motor ok
+    on the first 5 of 10, perception ok on the first 8; per-step flags on every action."""
+    recs, index = [], 0
+    for n, per_goal in PAPER_SUCCESSES.items():
+        for goal, wins in zip((1, 2, 3, 4), per_goal):
+            for c in range(10):
+                if (goal, n, c) == error_cell:
+                    recs.append(make_record(index, index, None, goal, n, result=None, status="error",
+                                            error="RuntimeError: boom"))
+                else:
+                    k = goal
+                    recs.append(make_record(index, index, f"g{goal}_n{n}_c{c}", goal, n, seconds=2.0, result={
+                        "success": c < wins, "actions": ["push(o1,both,15)"] * k,
+                        "motor_ok": c < 5, "perception_ok": c < 8, "plan_seconds": [0.01 * n] * k,
+                        "motor_ok_steps": [c < 5] + [True] * (k - 1), "perception_ok_steps": [c < 8] * (k + 1)}))
+                index += 1
+    return recs
+
+
+def test_rows_are_means_and_stds_over_the_goal_means_as_in_the_paper():
+    s = summarize(paper_like_records())
+    two, three, six = (s["by_objects"][k]["goal_success"] for k in ("2", "3", "6"))
+    assert two["mean"] == pytest.approx(0.725) and two["std"] == pytest.approx(0.0957, abs=5e-5)
+    assert three["mean"] == pytest.approx(0.575) and three["std"] == pytest.approx(0.1708, abs=5e-5)
+    assert six["mean"] == pytest.approx(0.55) and six["std"] == pytest.approx(0.2380, abs=5e-5)
+    overall = s["all_goals"]["goal_success"]
+    assert overall["mean"] == pytest.approx(0.61667, abs=1e-5) and overall["std"] == pytest.approx(0.18007, abs=1e-5)
+    assert s["by_objects"]["2"]["actions"]["mean"] == pytest.approx(2.5)
+    assert s["by_objects"]["2"]["actions"]["std"] == pytest.approx(1.29099, abs=1e-5)
+    assert s["all_goals"]["motor_success"]["mean"] == pytest.approx(0.5)
+    assert s["all_goals"]["motor_success"]["std"] == pytest.approx(0.0)
+    assert s["all_goals"]["perception_success"]["mean"] == pytest.approx(0.8)
+    # per action: 300 actions, of which the 60 first actions of episodes c >= 5 failed
+    assert s["per_action"]["motor_success"] == {"success": pytest.approx(240 / 300), "count": 300}
+    assert s["per_action"]["perception_success"]["count"] == 420
+    assert s["plan_seconds"]["by_objects"]["6"]["median"] == pytest.approx(0.06)
+    assert s["episode_seconds"]["total"] == pytest.approx(240.0)
+    assert (s["episodes"], s["errors"], s["timeouts"]) == (120, 0, 0)
+
+
+def test_an_episode_that_raised_is_a_goal_failure_and_unknown_for_the_skills():
+    s = summarize(paper_like_records(error_cell=(1, 2, 0)))  # a success in the paper pattern
+    cell = next(c for c in s["cells"] if (c["goal"], c["objects"]) == (1, 2))
+    assert cell["goal_success"] == pytest.approx(0.7) and cell["errors"] == 1
+    assert cell["motor_success"] == pytest.approx(4 / 9)  # 4 of the 9 known
+    assert cell["actions"] == pytest.approx(0.9)  # the raised one executed none
+    assert s["errors"] == 1
+
+
+def test_table8_markdown():
+    s = summarize(paper_like_records())
+    perfect = summarize([dict(r, success=True, motor_ok=True, perception_ok=True) for r in paper_like_records()])
+    text = table8(s, perfect)
+    lines = text.splitlines()
+    assert lines[0].startswith("|  | Goal success (%) (± std. dev.) | Average # of actions")
+    assert "| Two objects | 72.50 (9.57) | 2.50 (1.29) | 50.00 (0.00) | 80.00 (0.00) |" in lines
+    assert "| Six objects | 55.00 (23.80) |" in text
+    assert "| All goals | 61.67 (18.01) |" in text
+    assert "| Perfect world | 100.00 (0.00) | 2.50 (1.17) | 100.00 (0.00) | 100.00 (0.00) |" in lines
+    assert "| Per action exec. | - | - | 80.00 | " in text
+    assert "120 episodes (0 raised, 0 timed out)" in text
+    assert "Perfect world" not in table8(s)
+
+
+def test_single_goal_rows_have_no_std():
+    recs = [r for r in paper_like_records() if r["goal"] == 1]
+    text = table8(summarize(recs))
+    assert "| Two objects | 80.00 | 1.00 | 50.00 | 80.00 |" in text
+
+
+def fill_dir(path, records, config):
+    path.mkdir(parents=True)
+    (path / "run.json").write_text(json.dumps({
+        "config": config, "scenes_sha256": "abc", "n_scenes": 120,
+        "commands": [{"command": f"relaff eval --out {path.name}", "started_utc": "2026-12-12T14:00:00+00:00",
+                      "git": "0123abc"}],
+        "machine": {"platform": "Linux-test", "cpu": "Test CPU", "cores": 2, "python": "3.11"}}))
+    for r in records:
+        append_record(path / "episodes.jsonl", r)
+
+
+def test_result_folder_and_results_page(tmp_path):
+    physics = tmp_path / "physics"
+    fill_dir(physics, paper_like_records(), {"world": "physics", "perception": "stereo", "faults": {}})
+    summary = write_results(physics, paper_like_records())
+    results = json.loads((physics / "results.json").read_text())
+    assert results["summary"] == json.loads(json.dumps(summary)) and len(results["episodes"]) == 120
+    assert "| Three objects | 57.50 (17.08) |" in (physics / "table8.md").read_text()
+    png = (physics / "figure13.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20000
+
+    model = tmp_path / "model"
+    fill_dir(model, [dict(r, success=True) for r in paper_like_records()],
+             {"world": "model", "perception": "truth", "faults": {}})
+    faulty = tmp_path / "noisy"
+    fill_dir(faulty, [dict(r, success=r["scene_index"] % 2 == 0) for r in paper_like_records()[:60]],
+             {"world": "physics", "perception": "stereo", "faults": Faults(perception_noise_cm=1).to_dict()})
+    out = tmp_path / "docs" / "results.md"
+    write_results_doc([physics, model, faulty], out, argv=["relaff", "report", "physics", "model", "noisy"])
+    page = out.read_text()
+    assert "    relaff report physics model noisy" in page
+    assert "## `physics`: physics world, stereo perception, faults: none" in page
+    assert "| Perfect world | 100.00 (0.00) |" in page and "Perfect world row from `model`" in page
+    assert "**Incomplete run**: 60 of 120 episodes finished." in page
+    assert "Test CPU, 2 cores, Linux-test" in page
+    assert "relaff eval --out physics    # 2026-12-12T14:00:00+00:00, git 0123abc" in page
+    assert "## Goal success under faults, beside the clean run" in page
+    assert "| `noisy` | perception-noise=1 | 50.0 | 50.0 | - | 50.0 | 60 | 0 | 0 |" in page
+    for name in ("physics_figure13.png", "model_figure13.png", "noisy_figure13.png", "faults.png"):
+        assert (tmp_path / "docs" / "results_figures" / name).stat().st_size > 10000
+        assert f"(results_figures/{name})" in page
+
+
+def test_report_refuses_a_folder_that_is_not_a_result_folder(tmp_path):
+    with pytest.raises(UserError, match="no run.json"):
+        write_results_doc([tmp_path], tmp_path / "r.md")
+    with pytest.raises(UserError, match="no such directory"):
+        write_results_doc([tmp_path / "missing"], tmp_path / "r.md")
+
+
+@pytest.mark.parametrize("spec, expected", [
+    ("perception-noise=1,friction=±0.3,missed-detection=0.1", Faults(1.0, 0.3, 0.1, 0.0)),
+    ("friction=+-30%, action-noise=0.5", Faults(0.0, 0.3, 0.0, 0.5)),
+    ("none", Faults()),
+    (None, Faults()),
+])
+def test_faults_parse(spec, expected):
+    assert parse_faults(spec) == expected
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("gravity=2", "unknown fault 'gravity'"),
+    ("perception-noise", "expected KEY=VALUE"),
+    ("perception-noise=-1", "must be a finite number >= 0"),
+    ("perception-noise=abc", "not a number"),
+    ("friction=±1.5", "range must be below 1"),
+    ("missed-detection=1.2", "a probability is at most 1"),
+    ("action-noise=1,action-noise=2", "given twice"),
+])
+def test_faults_refused_with_reason(spec, message):
+    with pytest.raises(UserError, match=message):
+        parse_faults(spec)
+
+
+def test_faults_text_round_trip():
+    f = parse_faults("perception-noise=1,friction=±30%,missed-detection=0.1")
+    assert str(f) == "perception-noise=1,friction=±0.3,missed-detection=0.1"
+    assert parse_faults(str(f)) == f and Faults.from_dict(f.to_dict()) == f
+    assert Faults().clean and not f.clean and str(Faults()) == "none"
