@@ -22,7 +22,6 @@ import numpy as np
 
 from perception.camera import PinholeCamera
 from relaff_drake.frames import table_to_world_point
-from relaff_drake.scene import footprint_corners
 
 MAX_POINTS_PER_EYE = 90   # boundary points used per eye (evenly subsampled)
 NEAR_OTHER_PX = 2         # a boundary pixel this close to another object is not free outline
@@ -32,10 +31,10 @@ INSIDE_PX = 0.5           # pixel centres on a region's boundary lie this far in
 
 @dataclass(frozen=True)
 class EyeEvidence:
-    """What one eye shows of one object: its free outline points and where others are."""
+    """What one eye shows of one object: its free outline points, in full-image pixels."""
 
     camera: PinholeCamera
-    free_points: np.ndarray  # (N, 2) pixel coordinates of outline pixels that are the object's own
+    free_points: np.ndarray  # (N, 2) outline pixels that are the object's own outline
     n_boundary: int          # how many outline pixels there were in all
 
 
@@ -52,13 +51,27 @@ class BoxFit:
     n_points: int
 
 
-def box_corners_W(x: float, y: float, yaw_deg: float, dims_cm) -> np.ndarray:
-    """The eight corners (8, 3) in the world (m) of a box of ``dims_cm`` standing on the table."""
-    fp = footprint_corners(x, y, dims_cm[0], dims_cm[1], yaw_deg)
-    xs = np.concatenate([fp[:, 0], fp[:, 0]])
-    ys = np.concatenate([fp[:, 1], fp[:, 1]])
-    zs = np.concatenate([np.zeros(4), np.full(4, dims_cm[2])])
-    return table_to_world_point(xs, ys, zs).T
+def box_corners_W(x, y, yaw_deg, dims_cm) -> np.ndarray:
+    """The eight corners in the world (m) of boxes of ``dims_cm`` standing on the table.
+
+    x, y, yaw_deg may be scalars (result (8, 3)) or arrays of B poses (result (B, 8, 3)); the
+    footprint follows scene.footprint_corners (bottom four corners first, then the top four).
+    """
+    x, y, yaw = (np.asarray(v, float) for v in (x, y, yaw_deg))
+    sx, sy, sz = dims_cm
+    lx = np.array([-sx, sx, sx, -sx]) / 2.0
+    ly = np.array([-sy, -sy, sy, sy]) / 2.0
+    r = np.radians(yaw)[..., None]
+    c, s = np.cos(r), np.sin(r)
+    fx = x[..., None] + c * lx + s * ly
+    bottom = table_to_world_point(fx, y[..., None] - s * lx + c * ly, np.zeros_like(fx))
+    out = np.empty(x.shape + (8, 3))
+    for i in range(2):
+        out[..., :4, i] = bottom[i]
+        out[..., 4:, i] = bottom[i]
+    out[..., :4, 2] = 0.0
+    out[..., 4:, 2] = table_to_world_point(0.0, 0.0, sz)[2]
+    return out
 
 
 def silhouette(camera: PinholeCamera, corners_W: np.ndarray) -> np.ndarray:
@@ -73,26 +86,36 @@ def silhouette(camera: PinholeCamera, corners_W: np.ndarray) -> np.ndarray:
 
 
 def signed_distance(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
-    """Signed distance (px) of points (N, 2) to a convex polygon: negative inside, positive outside.
+    """Signed distance (px) of points (N, 2) to convex polygons (K, 2) or (B, K, 2) of one
+    orientation: negative inside, positive outside; result (N,) or (B, N).
 
     Uses the largest half-plane distance, exact inside and next to edges (all that matters here).
     """
-    e = np.roll(polygon, -1, axis=0) - polygon
-    n = np.column_stack([e[:, 1], -e[:, 0]])
-    area2 = np.sum(polygon[:, 0] * np.roll(polygon[:, 1], -1) - np.roll(polygon[:, 0], -1) * polygon[:, 1])
-    n *= np.sign(area2) if area2 != 0 else 1.0  # outward for either orientation
-    n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
-    d = (points[:, None, :] - polygon[None, :, :]) * n[None, :, :]
-    return d.sum(axis=2).max(axis=1)
+    poly = polygon[None] if polygon.ndim == 2 else polygon
+    nxt = np.arange(1, poly.shape[1] + 1) % poly.shape[1]
+    e = poly[:, nxt] - poly                                      # edges (B, K, 2)
+    p0, e0 = poly[0], e[0]
+    area2 = float(np.sum(p0[:, 0] * e0[:, 1] - p0[:, 1] * e0[:, 0]))
+    sign = 1.0 if area2 >= 0 else -1.0                           # outward for either orientation
+    length = np.sqrt(e[..., 0] ** 2 + e[..., 1] ** 2) + 1e-12
+    nx, ny = sign * e[..., 1] / length, -sign * e[..., 0] / length   # (B, K)
+    off = nx * poly[..., 0] + ny * poly[..., 1]                  # (B, K)
+    d = (points[None, :, 0:1] * nx[:, None, :] + points[None, :, 1:2] * ny[:, None, :]
+         - off[:, None, :])                                      # (B, N, K)
+    out = d.max(axis=2)
+    return out[0] if polygon.ndim == 2 else out
 
 
-def eye_evidence(camera: PinholeCamera, mask: np.ndarray, others: np.ndarray) -> EyeEvidence | None:
+def eye_evidence(camera: PinholeCamera, mask: np.ndarray, others: np.ndarray,
+                 offset=(0, 0), image_shape=None) -> EyeEvidence | None:
     """The free outline of a region.
 
     Args:
         camera: the eye.
-        mask: 0/1 uint8 mask of the object's region (full image).
-        others: 0/1 uint8 mask of every other object's region in the same image.
+        mask: 0/1 uint8 mask of the object's region (the full image, or a crop of it at ``offset``).
+        others: 0/1 uint8 mask of every other object's region, the same crop.
+        offset: (u0, v0) of the crop's top-left pixel in the image.
+        image_shape: (H, W) of the full image (default: the mask's, i.e. no crop).
     Returns:
         None when the region is empty.
     """
@@ -100,21 +123,16 @@ def eye_evidence(camera: PinholeCamera, mask: np.ndarray, others: np.ndarray) ->
     if not contours:
         return None
     pts = np.concatenate([c[:, 0, :] for c in contours]).astype(int)
-    h, w = mask.shape
-    near_border = ((pts[:, 0] < BORDER_PX) | (pts[:, 1] < BORDER_PX)
-                   | (pts[:, 0] >= w - BORDER_PX) | (pts[:, 1] >= h - BORDER_PX))
     k = 2 * NEAR_OTHER_PX + 1
     near_other = cv2.dilate(others, np.ones((k, k), np.uint8))[pts[:, 1], pts[:, 0]] > 0
+    pts = pts + np.asarray(offset, int)
+    h, w = mask.shape if image_shape is None else image_shape[:2]
+    near_border = ((pts[:, 0] < BORDER_PX) | (pts[:, 1] < BORDER_PX)
+                   | (pts[:, 0] >= w - BORDER_PX) | (pts[:, 1] >= h - BORDER_PX))
     free = pts[~near_border & ~near_other].astype(float)
     if len(free) > MAX_POINTS_PER_EYE:
         free = free[np.linspace(0, len(free) - 1, MAX_POINTS_PER_EYE).astype(int)]
     return EyeEvidence(camera, free, len(pts))
-
-
-def _residuals(params, dims, eyes):
-    corners = box_corners_W(params[0], params[1], params[2], dims)
-    res = [signed_distance(e.free_points, silhouette(e.camera, corners)) + INSIDE_PX for e in eyes]
-    return np.concatenate(res)
 
 
 # Finite-difference steps of (x cm, y cm, yaw deg): small against a pixel (~0.17 cm here).
@@ -122,11 +140,34 @@ _STEPS = np.array([1e-3, 1e-3, 1e-2])
 HUBER_PX = 1.0   # residuals beyond this get less weight (segmentation outliers)
 
 
-def fit_box(eyes: list[EyeEvidence], dims_cm, x0: tuple[float, float, float], iterations: int = 12) -> BoxFit | None:
+def _residuals_batch(params: np.ndarray, dims, eyes, hulls=None):
+    """Residuals (B, N) of B poses; the hull vertex order of each eye is chosen on the first pose
+    (or given), so that nearby poses are compared on the same polygon."""
+    corners = box_corners_W(params[:, 0], params[:, 1], params[:, 2], dims)  # (B, 8, 3)
+    res, used = [], []
+    for i, e in enumerate(eyes):
+        uv = e.camera.project(corners)  # (B, 8, 2)
+        idx = hulls[i] if hulls is not None else cv2.convexHull(
+            uv[0].astype(np.float32), clockwise=False, returnPoints=False)[:, 0]
+        used.append(idx)
+        res.append(signed_distance(e.free_points, uv[:, idx]) + INSIDE_PX)
+    return np.concatenate(res, axis=1), used
+
+
+def _residuals(params, dims, eyes):
+    return _residuals_batch(np.asarray(params, float)[None], dims, eyes)[0][0]
+
+
+def _huber_cost(r):
+    a = np.abs(r)
+    return float(np.sum(np.where(a <= HUBER_PX, 0.5 * r * r, HUBER_PX * (a - 0.5 * HUBER_PX))))
+
+
+def fit_box(eyes: list[EyeEvidence], dims_cm, x0: tuple[float, float, float], iterations: int = 15) -> BoxFit | None:
     """Fit the pose (x, y cm, yaw deg) of a box of ``dims_cm`` to the free outlines of 1 or 2 eyes.
 
-    Levenberg-Marquardt with Huber weights (a 3-parameter problem: a hand-written loop costs a
-    fraction of scipy's general solver per iteration).
+    Levenberg-Marquardt with Huber weights; a hand-written loop for 3 parameters with the
+    Jacobian's poses evaluated in one batch costs a fraction of a general solver.
 
     Args:
         eyes: evidence from the eyes that see the object.
@@ -142,33 +183,31 @@ def fit_box(eyes: list[EyeEvidence], dims_cm, x0: tuple[float, float, float], it
         return None
     p = np.array(x0, float)
     lam = 1e-3
-
-    def weighted_cost(r):
-        a = np.abs(r)
-        return float(np.sum(np.where(a <= HUBER_PX, 0.5 * r * r, HUBER_PX * (a - 0.5 * HUBER_PX))))
-
-    r = _residuals(p, dims_cm, eyes)
-    cost = weighted_cost(r)
+    r, _ = _residuals_batch(p[None], dims_cm, eyes)
+    r = r[0]
+    cost = _huber_cost(r)
     J = None
     for _ in range(iterations):
-        J = np.column_stack([(_residuals(p + np.eye(3)[k] * _STEPS[k], dims_cm, eyes) - r) / _STEPS[k]
-                             for k in range(3)])
+        batch = np.vstack([p, p + np.diag(_STEPS)])
+        rb, hulls = _residuals_batch(batch, dims_cm, eyes)
+        r = rb[0]
+        J = ((rb[1:] - r) / _STEPS[:, None]).T
         w = np.minimum(1.0, HUBER_PX / np.maximum(np.abs(r), 1e-12))
         JtW = J.T * w
         H, g = JtW @ J, JtW @ r
-        improved = False
+        improved, step = False, np.zeros(3)
         for _ in range(6):
             try:
                 step = -np.linalg.solve(H + lam * np.diag(np.diag(H) + 1e-9), g)
             except np.linalg.LinAlgError:
                 break
-            r_new = _residuals(p + step, dims_cm, eyes)
-            c_new = weighted_cost(r_new)
+            r_new = _residuals_batch((p + step)[None], dims_cm, eyes)[0][0]
+            c_new = _huber_cost(r_new)
             if c_new < cost:
                 p, r, cost, lam, improved = p + step, r_new, c_new, max(lam / 5, 1e-6), True
                 break
             lam *= 10
-        if not improved or np.all(np.abs(step) < [1e-3, 1e-3, 1e-2]):
+        if not improved or np.all(np.abs(step) < [5e-3, 5e-3, 5e-2]):
             break
     rms = float(np.sqrt(np.median(r ** 2)) * 1.4826)
     try:
@@ -179,9 +218,9 @@ def fit_box(eyes: list[EyeEvidence], dims_cm, x0: tuple[float, float, float], it
     return BoxFit(float(p[0]), float(p[1]), float(yaw), tuple(dims_cm), rms, cov[:2, :2], n)
 
 
-def silhouette_mask(camera: PinholeCamera, fit: BoxFit, shape) -> np.ndarray:
-    """0/1 uint8 mask of the fitted box's silhouette in an image of ``shape`` (H, W)."""
-    poly = silhouette(camera, box_corners_W(fit.x, fit.y, fit.yaw_deg, fit.dims_cm))
+def silhouette_mask(camera: PinholeCamera, fit: BoxFit, shape, offset=(0, 0)) -> np.ndarray:
+    """0/1 uint8 mask of the fitted box's silhouette in an image (or a crop at ``offset``) of ``shape``."""
+    poly = silhouette(camera, box_corners_W(fit.x, fit.y, fit.yaw_deg, fit.dims_cm)) - np.asarray(offset, float)
     out = np.zeros(shape[:2], np.uint8)
     cv2.fillConvexPoly(out, np.round(poly * 16).astype(np.int32), 1, lineType=cv2.LINE_8, shift=4)
     return out

@@ -8,6 +8,7 @@ image; pixel (u, v) = column, row with the centre of pixel (0, 0) at (0, 0). Pos
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -21,7 +22,7 @@ class PinholeCamera:
     width: int
     height: int
 
-    @property
+    @cached_property
     def X_CW(self) -> np.ndarray:
         return np.linalg.inv(self.X_WC)
 
@@ -35,12 +36,25 @@ class PinholeCamera:
 
     def project(self, p_W: np.ndarray) -> np.ndarray:
         """World points (..., 3) in metres to pixels (..., 2). Points behind the camera give nan."""
-        p = np.asarray(p_W, dtype=float)
-        R, t = self.X_CW[:3, :3], self.X_CW[:3, 3]
-        pc = p @ R.T + t
+        pc = np.asarray(p_W, dtype=float) @ self._R_CW_T + self._t_CW
         z = pc[..., 2:3]
-        uv = (pc[..., :2] / np.where(z > 1e-9, z, np.nan)) * [self.K[0, 0], self.K[1, 1]]
-        return uv + [self.K[0, 2], self.K[1, 2]]
+        return pc[..., :2] / np.where(z > 1e-9, z, np.nan) * self._f + self._c
+
+    @cached_property
+    def _R_CW_T(self):
+        return np.ascontiguousarray(self.X_CW[:3, :3].T)
+
+    @cached_property
+    def _t_CW(self):
+        return self.X_CW[:3, 3].copy()
+
+    @cached_property
+    def _f(self):
+        return np.array([self.K[0, 0], self.K[1, 1]])
+
+    @cached_property
+    def _c(self):
+        return np.array([self.K[0, 2], self.K[1, 2]])
 
     def rays_W(self, uv: np.ndarray) -> np.ndarray:
         """Unit directions (N, 3) in the world of the rays through pixels uv (N, 2)."""

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from perception import segmentation as seg
-from perception.box_fit import BoxFit, eye_evidence, fit_box, silhouette_mask
+from perception.box_fit import BoxFit, box_corners_W, eye_evidence, fit_box, silhouette, silhouette_mask
 from perception.camera import StereoRig
 from perception.landmarks import landmarks
 from perception.size_shape import MomentEllipse, paper_size_cm
@@ -54,12 +54,15 @@ class PerceptionResult:
 
     objects: list[obs.ObservedObject]
     timings_ms: dict[str, float]
-    masks: dict[str, dict[str, np.ndarray]]  # eye -> id -> 0/1 mask
+    regions: dict[str, dict[str, seg.Region]]  # eye -> id -> region
     disparity: np.ndarray
     centroid_W: dict[str, np.ndarray] = field(default_factory=dict)  # triangulated region centroids
     ellipses: dict[str, MomentEllipse] = field(default_factory=dict)
     size_shape: dict[str, str | None] = field(default_factory=dict)  # shape from size alone
     fits: dict[str, BoxFit] = field(default_factory=dict)
+
+    def object(self, object_id: str) -> obs.ObservedObject:
+        return next(o for o in self.objects if o.id == object_id)
 
 
 class StereoPerceiver:
@@ -81,24 +84,34 @@ class StereoPerceiver:
         self.matcher = make_matcher()
 
     # -- stages -------------------------------------------------------------------------------
-    def segment(self, rgb: np.ndarray) -> tuple[dict[str, np.ndarray], set[str]]:
-        """Each object's region (0/1 mask) in one image, and the ids whose region may hold two."""
+    def segment(self, rgb: np.ndarray) -> tuple[dict[str, seg.Region], set[str]]:
+        """Each object's region in one image, and the ids whose region may hold two objects."""
         hsv = seg.to_hsv(rgb)
-        masks, merged = {}, set()
+        shape = rgb.shape[:2]
+        found, merged = {}, set()
         for group in self.groups:
-            mask = seg.colour_mask(hsv, self.classes[group[0]])
+            pieces = seg.regions(seg.colour_mask(hsv, self.classes[group[0]]))
             if len(group) == 1:
-                masks[group[0]] = mask
+                found[group[0]] = seg.union(pieces, shape)
                 continue
-            # Same-coloured objects: one region each, in image left-to-right order; too few
-            # regions means some touch and merged into one.
-            comps = seg.components(mask)[:len(group)]
-            comps.sort(key=lambda m: np.nonzero(m)[1].mean())
+            # Same-coloured objects: one region each, in image left-to-right order; fewer regions
+            # than objects means some touch and merged into one.
+            pieces = sorted(pieces[:len(group)], key=lambda r: r.centroid()[0])
             for i, oid in enumerate(sorted(group)):
-                masks[oid] = comps[i] if i < len(comps) else np.zeros_like(mask)
-            if len(comps) < len(group):
+                found[oid] = pieces[i] if i < len(pieces) else seg.Region.empty(shape)
+            if len(pieces) < len(group):
                 merged.update(group)
-        return masks, merged
+        return found, merged
+
+    def _owner_image(self, found: dict[str, seg.Region], shape) -> np.ndarray:
+        """int16 image: the index (in self.ids) of the object owning each pixel, -1 for none."""
+        owner = np.full(shape, -1, np.int16)
+        for k, oid in enumerate(self.ids):
+            r = found[oid]
+            if r.area:
+                view = owner[r.v0:r.v0 + r.mask.shape[0], r.u0:r.u0 + r.mask.shape[1]]
+                view[r.mask > 0] = k
+        return owner
 
     def perceive(self, left_rgb: np.ndarray, right_rgb: np.ndarray) -> PerceptionResult:
         """All objects from one frame pair (RGB uint8 images, H x W x 3)."""
@@ -107,6 +120,8 @@ class StereoPerceiver:
         left, merged_l = self.segment(left_rgb)
         right, merged_r = self.segment(right_rgb)
         merged = merged_l | merged_r
+        owners = {"left": self._owner_image(left, left_rgb.shape[:2]),
+                  "right": self._owner_image(right, right_rgb.shape[:2])}
         t["segment"] = (time.perf_counter() - t0) * 1e3
 
         t0 = time.perf_counter()
@@ -114,39 +129,38 @@ class StereoPerceiver:
         t["disparity"] = (time.perf_counter() - t0) * 1e3
 
         t0 = time.perf_counter()
-        area = {eye: {i: int(m.sum()) for i, m in masks.items()} for eye, masks in (("left", left), ("right", right))}
         centroid_W = {}
-        both = [i for i in self.ids if area["left"][i] and area["right"][i]]
+        both = [i for i in self.ids if left[i].area and right[i].area]
         if both:
-            cl = np.array([np.argwhere(left[i])[:, ::-1].mean(axis=0) for i in both])
-            cr = np.array([np.argwhere(right[i])[:, ::-1].mean(axis=0) for i in both])
+            cl = np.array([left[i].centroid() for i in both])
+            cr = np.array([right[i].centroid() for i in both])
             centroid_W = dict(zip(both, triangulate(self.rig, cl, cr)))
         t["triangulate"] = (time.perf_counter() - t0) * 1e3
 
         t0 = time.perf_counter()
-        union = {"left": np.zeros(left_rgb.shape[:2], np.uint8), "right": np.zeros(left_rgb.shape[:2], np.uint8)}
-        for eye, masks in (("left", left), ("right", right)):
-            for m in masks.values():
-                union[eye] |= m
         result = PerceptionResult([], t, {"left": left, "right": right}, disp, centroid_W)
-        for oid in self.ids:
-            result.objects.append(self._object(oid, left[oid], right[oid], union, disp, centroid_W.get(oid),
-                                               oid in merged, result))
+        for k, oid in enumerate(self.ids):
+            result.objects.append(self._object(k, oid, left[oid], right[oid], owners, disp,
+                                               centroid_W.get(oid), oid in merged, result))
         t["fit"] = (time.perf_counter() - t0) * 1e3
-        t["total"] = sum(v for k, v in t.items() if k != "total")
+        t["total"] = sum(v for key, v in t.items() if key != "total")
         return result
 
     # -- one object ---------------------------------------------------------------------------
-    def _object(self, oid, mask_l, mask_r, union, disp, centroid, merged, result) -> obs.ObservedObject:
+    def _object(self, k, oid, reg_l, reg_r, owners, disp, centroid, merged, result) -> obs.ObservedObject:
         eyes, flags = [], []
-        cams = {"left": (self.rig.left, mask_l), "right": (self.rig.right, mask_r)}
-        for eye, (cam, mask) in cams.items():
-            if mask.any():
-                ev = eye_evidence(cam, mask, union[eye] & (1 - mask))
-                if ev is not None:
-                    eyes.append((eye, ev))
-                if _touches_border(mask):
-                    flags.append(obs.FLAG_BORDER)
+        cams = {"left": (self.rig.left, reg_l), "right": (self.rig.right, reg_r)}
+        for eye, (cam, reg) in cams.items():
+            if not reg.area:
+                continue
+            (u0, v0, u1, v1) = _box_around(reg, owners[eye].shape, pad=NEAR_PAD_PX)
+            own_roi = owners[eye][v0:v1, u0:u1]
+            others = ((own_roi >= 0) & (own_roi != k)).astype(np.uint8)
+            ev = eye_evidence(cam, (own_roi == k).astype(np.uint8), others, (u0, v0), owners[eye].shape)
+            if ev is not None:
+                eyes.append((eye, ev))
+            if reg.touches_border():
+                flags.append(obs.FLAG_BORDER)
         if not eyes:
             return obs.ObservedObject.missing(oid)
         if len(eyes) == 1:
@@ -154,7 +168,7 @@ class StereoPerceiver:
         if merged:
             flags.append(obs.FLAG_MERGED)
 
-        size, ellipse = (paper_size_cm(mask_l, disp, self.rig) if mask_l.any() else (None, None))
+        size, ellipse = paper_size_cm(reg_l, disp, self.rig) if reg_l.area else (None, None)
         result.ellipses[oid] = ellipse
         shape_seen = shape_from_size(size)
         result.size_shape[oid] = shape_seen
@@ -164,8 +178,7 @@ class StereoPerceiver:
             start = world_to_table_point(centroid)
         else:
             eye, ev = eyes[0]
-            mask = cams[eye][1]
-            uv = np.argwhere(mask)[:, ::-1].mean(axis=0)
+            uv = cams[eye][1].centroid()
             start = world_to_table_point(ev.camera.backproject_to_plane(uv[None], 0.04)[0])
         evidence = [ev for _, ev in eyes]
         best = self._best_fit(evidence, (float(start[0]), float(start[1])), shape_seen)
@@ -177,13 +190,21 @@ class StereoPerceiver:
 
         # Occlusion and merges: compare the fitted silhouette with what each eye shows.
         for eye, ev in eyes:
-            cam, mask = cams[eye]
-            pred = silhouette_mask(cam, fit, mask.shape)
+            cam, reg = cams[eye]
+            poly = silhouette(cam, box_corners_W(fit.x, fit.y, fit.yaw_deg, fit.dims_cm))
+            h, w = owners[eye].shape
+            u0 = int(max(0, min(np.floor(poly[:, 0].min()), reg.u0)))
+            v0 = int(max(0, min(np.floor(poly[:, 1].min()), reg.v0)))
+            u1 = int(min(w, max(np.ceil(poly[:, 0].max()) + 1, reg.u0 + reg.mask.shape[1])))
+            v1 = int(min(h, max(np.ceil(poly[:, 1].max()) + 1, reg.v0 + reg.mask.shape[0])))
+            if u1 <= u0 or v1 <= v0:
+                continue
+            roi = owners[eye][v0:v1, u0:u1]
+            pred = silhouette_mask(cam, fit, roi.shape, (u0, v0))
             n_pred = max(int(pred.sum()), 1)
-            others = union[eye] & (1 - mask)
-            if (pred & others).sum() / n_pred > OCCLUDED_FRACTION:
+            if int(((roi >= 0) & (roi != k) & (pred > 0)).sum()) / n_pred > OCCLUDED_FRACTION:
                 flags.append(obs.FLAG_OCCLUDED)
-            if mask.sum() / n_pred > MERGED_AREA_RATIO:
+            if reg.area / n_pred > MERGED_AREA_RATIO:
                 flags.append(obs.FLAG_MERGED)
         if fit.rms_px > POOR_FIT_PX:
             flags.append(obs.FLAG_POOR_FIT)
@@ -200,23 +221,34 @@ class StereoPerceiver:
             landmarks(fit.x, fit.y, fit.yaw_deg, dims[0], dims[1]), flags, sigma, model_name)
 
     def _best_fit(self, evidence, xy0, shape_seen) -> tuple[str, BoxFit] | None:
-        """Fit the catalogue models of the shape seen (all models when that fails) and keep the best."""
+        """Fit the catalogue models of the shape seen (all models when that fails) and keep the best.
+
+        The first model starts at the triangulated centroid; the others of the same shape start
+        from its result (they differ by a centimetre or less).
+        """
         def fits_of(shapes):
             out = []
             for name, m in CATALOGUE.items():
                 if m.shape in shapes:
-                    f = fit_box(evidence, m.size_cm, (xy0[0], xy0[1], 0.0))
+                    same = [f for n, f in out if CATALOGUE[n].shape == m.shape]
+                    x0 = (same[0].x, same[0].y, same[0].yaw_deg) if same else (xy0[0], xy0[1], 0.0)
+                    f = fit_box(evidence, m.size_cm, x0)
                     if f is not None:
                         out.append((name, f))
             return out
 
         fits = fits_of({shape_seen}) if shape_seen else []
         if not fits or min(f.rms_px for _, f in fits) > POOR_FIT_PX:
-            fits = fits_of(set(SHAPES))
+            fits += fits_of(set(SHAPES) - {shape_seen})
         if not fits:
             return None
         return min(fits, key=lambda nf: nf[1].rms_px)
 
 
-def _touches_border(mask: np.ndarray) -> bool:
-    return bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
+NEAR_PAD_PX = 4  # the crop around a region reaches this far, to see neighbours touching it
+
+
+def _box_around(reg: seg.Region, shape, pad: int) -> tuple[int, int, int, int]:
+    h, w = shape
+    return (max(0, reg.u0 - pad), max(0, reg.v0 - pad),
+            min(w, reg.u0 + reg.mask.shape[1] + pad), min(h, reg.v0 + reg.mask.shape[0] + pad))

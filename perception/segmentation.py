@@ -77,33 +77,100 @@ def same_colour_groups(classes: dict[str, ColourClass]) -> list[list[str]]:
     return groups
 
 
+@dataclass(frozen=True)
+class Region:
+    """An object's pixels in one image, kept as a crop (0/1 uint8) and its top-left pixel."""
+
+    mask: np.ndarray
+    u0: int
+    v0: int
+    image_shape: tuple[int, int]
+
+    @staticmethod
+    def empty(image_shape) -> "Region":
+        return Region(np.zeros((0, 0), np.uint8), 0, 0, tuple(image_shape[:2]))
+
+    @property
+    def area(self) -> int:
+        return int(cv2.countNonZero(self.mask)) if self.mask.size else 0
+
+    @property
+    def offset(self) -> tuple[int, int]:
+        return (self.u0, self.v0)
+
+    def centroid(self) -> np.ndarray | None:
+        """Mean pixel (u, v) in the full image, None when empty."""
+        if not self.mask.size:
+            return None
+        m = cv2.moments(self.mask, binaryImage=True)
+        if m["m00"] == 0:
+            return None
+        return np.array([m["m10"] / m["m00"] + self.u0, m["m01"] / m["m00"] + self.v0])
+
+    def touches_border(self) -> bool:
+        if not self.area:
+            return False
+        h, w = self.image_shape
+        m = self.mask
+        return bool((self.v0 == 0 and m[0].any()) or (self.u0 == 0 and m[:, 0].any())
+                    or (self.v0 + m.shape[0] == h and m[-1].any())
+                    or (self.u0 + m.shape[1] == w and m[:, -1].any()))
+
+    def full(self) -> np.ndarray:
+        """The region as a full-image 0/1 mask."""
+        out = np.zeros(self.image_shape, np.uint8)
+        if self.mask.size:
+            out[self.v0:self.v0 + self.mask.shape[0], self.u0:self.u0 + self.mask.shape[1]] = self.mask
+        return out
+
+
 def to_hsv(rgb: np.ndarray) -> np.ndarray:
     """An RGB uint8 image as OpenCV HSV (H in [0, 180), S and V in [0, 255])."""
     return cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
 
 
 def colour_mask(hsv: np.ndarray, cls: ColourClass) -> np.ndarray:
-    """uint8 mask (0/1) of the pixels within the class's HSV band, small specks removed."""
+    """Full-image 0/255 mask of the pixels within the class's HSV band."""
     lo, hi = (cls.hue_deg - cls.tol_deg) / 2.0, (cls.hue_deg + cls.tol_deg) / 2.0
     s_lo, v_lo = int(np.ceil(cls.min_s * 255)), int(np.ceil(MIN_VALUE * 255))
     # The hue band may wrap around 0 (red).
     bands = [(lo, hi)] if 0 <= lo and hi < 180 else [(lo % 180, 180), (0, hi % 180)]
-    mask = np.zeros(hsv.shape[:2], np.uint8)
+    mask = None
     for a, b in bands:
-        mask |= cv2.inRange(hsv, (int(np.ceil(a)), s_lo, v_lo), (int(np.floor(b)), 255, 255))
-    return remove_specks(mask)
+        m = cv2.inRange(hsv, (int(np.ceil(a)), s_lo, v_lo), (int(np.floor(b)), 255, 255))
+        mask = m if mask is None else (mask | m)
+    return mask
 
 
-def remove_specks(mask: np.ndarray) -> np.ndarray:
-    """Drop connected pieces smaller than MIN_REGION_PX; returns a 0/1 uint8 mask."""
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    keep = np.zeros(n, np.uint8)
-    keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= MIN_REGION_PX
-    return keep[labels]
+def regions(mask: np.ndarray) -> list[Region]:
+    """The connected pieces of a full-image mask of at least MIN_REGION_PX pixels, largest first."""
+    u, v, w, h = cv2.boundingRect(mask)
+    if w == 0 or h == 0:
+        return []
+    crop = mask[v:v + h, u:u + w]
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(crop, connectivity=8)
+    out = []
+    for i in sorted(range(1, n), key=lambda i: -stats[i, cv2.CC_STAT_AREA]):
+        if stats[i, cv2.CC_STAT_AREA] < MIN_REGION_PX:
+            break
+        x, y, ww, hh = (int(stats[i, k]) for k in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT))
+        piece = (labels[y:y + hh, x:x + ww] == i).astype(np.uint8)
+        out.append(Region(piece, u + x, v + y, mask.shape[:2]))
+    return out
 
 
-def components(mask: np.ndarray) -> list[np.ndarray]:
-    """The connected regions (0/1 uint8 masks) of ``mask``, largest first."""
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    order = sorted(range(1, n), key=lambda i: -stats[i, cv2.CC_STAT_AREA])
-    return [(labels == i).astype(np.uint8) for i in order]
+def union(pieces: list[Region], image_shape) -> Region:
+    """One Region holding all ``pieces`` (an object split in two by an occluder is one object)."""
+    pieces = [p for p in pieces if p.mask.size]
+    if not pieces:
+        return Region.empty(image_shape)
+    if len(pieces) == 1:
+        return pieces[0]
+    u0 = min(p.u0 for p in pieces)
+    v0 = min(p.v0 for p in pieces)
+    u1 = max(p.u0 + p.mask.shape[1] for p in pieces)
+    v1 = max(p.v0 + p.mask.shape[0] for p in pieces)
+    m = np.zeros((v1 - v0, u1 - u0), np.uint8)
+    for p in pieces:
+        m[p.v0 - v0:p.v0 - v0 + p.mask.shape[0], p.u0 - u0:p.u0 - u0 + p.mask.shape[1]] |= p.mask
+    return Region(m, u0, v0, tuple(image_shape[:2]))

@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 
 from perception.camera import StereoRig
+from perception.segmentation import Region
 from perception.stereo import points_from_disparity
 
 ELLIPSE_TO_RECTANGLE = np.sqrt(3.0) / 2.0
@@ -37,41 +38,44 @@ class MomentEllipse:
         return np.array([self.centre - self.a * self.major, self.centre + self.a * self.major])
 
 
-def moment_ellipse(mask: np.ndarray) -> MomentEllipse | None:
+def moment_ellipse(region: Region) -> MomentEllipse | None:
     """The ellipse with the region's normalised second central moments (None for an empty region)."""
-    m = cv2.moments(mask, binaryImage=True)
+    if not region.mask.size:
+        return None
+    m = cv2.moments(region.mask, binaryImage=True)
     if m["m00"] < 1:
         return None
-    c = np.array([m["m10"] / m["m00"], m["m01"] / m["m00"]])
+    c = np.array([m["m10"] / m["m00"] + region.u0, m["m01"] / m["m00"] + region.v0])
     cov = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / m["m00"]
     w, v = np.linalg.eigh(cov)
     # A uniform ellipse with semi-axis a has variance a^2 / 4 along it.
     return MomentEllipse(c, v[:, 1], 2.0 * np.sqrt(max(w[1], 0.0)), 2.0 * np.sqrt(max(w[0], 0.0)))
 
 
-def paper_size_cm(mask_left: np.ndarray, disp: np.ndarray, rig: StereoRig) -> tuple[float | None, MomentEllipse | None]:
-    """The object's size (cm) from the left-eye region and the disparity map, or None.
+def paper_size_cm(region_left: Region, disp: np.ndarray, rig: StereoRig) -> tuple[float | None, MomentEllipse | None]:
+    """The object's size (cm) from its left-eye region and the disparity map, or None.
 
     Returns:
         (size_cm, ellipse): size None when fewer than MIN_DISPARITY_SAMPLES valid disparities lie
         along the major axis.
     """
-    e = moment_ellipse(mask_left)
+    e = moment_ellipse(region_left)
     if e is None:
         return None, None
-    h, w = mask_left.shape
+    mask = region_left.mask
+    h, w = mask.shape
     t = np.arange(-e.a, e.a + 0.5, 1.0)
     # Samples on the major axis and on two lines beside it (a third of the minor axis away).
     offsets = (0.0, -e.b / 3.0, e.b / 3.0)
     normal = np.array([-e.major[1], e.major[0]])
     ts, ds = [], []
     for off in offsets:
-        uv = e.centre + off * normal + t[:, None] * e.major
+        uv = e.centre + off * normal + t[:, None] * e.major - region_left.offset
         ui, vi = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
         ok = (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
         ui, vi, tt = ui[ok], vi[ok], t[ok]
-        inside = mask_left[vi, ui] > 0
-        dd = disp[vi[inside], ui[inside]]
+        inside = mask[vi, ui] > 0
+        dd = disp[vi[inside] + region_left.v0, ui[inside] + region_left.u0]
         good = np.isfinite(dd)
         ts.append(tt[inside][good])
         ds.append(dd[good])

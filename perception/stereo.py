@@ -12,8 +12,11 @@ import numpy as np
 
 from perception.camera import StereoRig
 
-MIN_DISPARITY = 16   # px; the workspace lies 25-60 px of disparity away (0.45-1.0 m)
-NUM_DISPARITIES = 64  # px, a multiple of 16
+MIN_DISPARITY = 16   # px (full resolution); the workspace lies 25-60 px of disparity away
+NUM_DISPARITIES = 64  # px (full resolution), a multiple of 16
+# SGBM runs on images downscaled by this factor (5x faster; the size needs no finer disparity: see
+# docs/benchmarks.md); the map is returned at full resolution in full-resolution pixels.
+DISPARITY_IMAGE_SCALE = 0.5
 BLOCK_SIZE = 5
 DISPARITY_SCALE = 16.0  # StereoSGBM returns fixed point with 4 fractional bits
 
@@ -36,25 +39,37 @@ def check_rectified(rig: StereoRig, tol: float = 1e-6) -> None:
         raise ValueError(f"the right eye must sit along the left eye's +x axis; it is at {b_C} m")
 
 
-def make_matcher():
-    """The StereoSGBM matcher (3-way mode: the fastest here at the same accuracy)."""
+def make_matcher(scale: float = DISPARITY_IMAGE_SCALE):
+    """The StereoSGBM matcher for images downscaled by ``scale`` (3-way mode: the fastest here)."""
+    num = max(16, int(round(NUM_DISPARITIES * scale / 16)) * 16)
     return cv2.StereoSGBM_create(
-        minDisparity=MIN_DISPARITY, numDisparities=NUM_DISPARITIES, blockSize=BLOCK_SIZE,
+        minDisparity=int(MIN_DISPARITY * scale), numDisparities=num, blockSize=BLOCK_SIZE,
         P1=8 * 3 * BLOCK_SIZE ** 2, P2=32 * 3 * BLOCK_SIZE ** 2, disp12MaxDiff=1,
         uniquenessRatio=5, speckleWindowSize=50, speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
 
 
-def disparity(left_rgb: np.ndarray, right_rgb: np.ndarray, matcher=None) -> np.ndarray:
-    """Dense disparity (H, W) float32 px of the left image; nan where no match was found.
+def disparity(left_rgb: np.ndarray, right_rgb: np.ndarray, matcher=None,
+              scale: float = DISPARITY_IMAGE_SCALE) -> np.ndarray:
+    """Dense disparity (H, W) float32 in full-resolution px for the left image; nan where no match.
+
+    Args:
+        left_rgb, right_rgb: the two RGB uint8 images.
+        matcher: from make_matcher(scale) (made when None).
+        scale: the downscaling SGBM runs at (1.0: full resolution).
 
     Both images are padded on the left with minDisparity + numDisparities black columns, or SGBM
     leaves those columns without a match (field-notes.md).
     """
-    matcher = make_matcher() if matcher is None else matcher
-    pad = MIN_DISPARITY + NUM_DISPARITIES
-    gl = cv2.copyMakeBorder(cv2.cvtColor(left_rgb, cv2.COLOR_RGB2GRAY), 0, 0, pad, 0, cv2.BORDER_CONSTANT)
-    gr = cv2.copyMakeBorder(cv2.cvtColor(right_rgb, cv2.COLOR_RGB2GRAY), 0, 0, pad, 0, cv2.BORDER_CONSTANT)
-    d = matcher.compute(gl, gr)[:, pad:].astype(np.float32) / DISPARITY_SCALE
+    matcher = make_matcher(scale) if matcher is None else matcher
+    h, w = left_rgb.shape[:2]
+    gl, gr = (cv2.cvtColor(im, cv2.COLOR_RGB2GRAY) for im in (left_rgb, right_rgb))
+    if scale != 1.0:
+        gl, gr = (cv2.resize(g, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA) for g in (gl, gr))
+    pad = matcher.getMinDisparity() + matcher.getNumDisparities()
+    gl, gr = (cv2.copyMakeBorder(g, 0, 0, pad, 0, cv2.BORDER_CONSTANT) for g in (gl, gr))
+    d = matcher.compute(gl, gr)[:, pad:].astype(np.float32) / (DISPARITY_SCALE * scale)
+    if scale != 1.0:
+        d = cv2.resize(d, (w, h), interpolation=cv2.INTER_NEAREST)
     d[d < MIN_DISPARITY] = np.nan
     return d
 
