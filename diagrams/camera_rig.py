@@ -85,7 +85,7 @@ def build_rig(scene: Scene, eye_poses: dict | None = None):
 
     cams = cameras.add_stereo_cameras(builder, plant, scene_graph)
     ports = {}
-    for port_name, port in cams["ports"].items():
+    for port_name, port in cams.items():
         builder.ExportOutput(port, port_name)
         ports[port_name] = port_name
     diagram = builder.Build()

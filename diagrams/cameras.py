@@ -105,7 +105,16 @@ def _color_and_depth_cameras(X_EC):
     return ColorRenderCamera(core, False), DepthRenderCamera(core, DepthRange(CLIPPING_M[0] + 0.01, CLIPPING_M[1] - 0.01))
 
 
-def add_stereo_cameras(builder, plant, scene_graph, head_body: str = "head", X_EC=None) -> dict:
+class StereoCameraPorts(dict):
+    """The eyes' output ports by exported name ("left_eye.color_image", ...), iterable as a dict of
+    ports to export; ``sensors`` holds the two RgbdSensor systems by eye name."""
+
+    def __init__(self, ports: dict, sensors: dict):
+        super().__init__(ports)
+        self.sensors = sensors
+
+
+def add_stereo_cameras(builder, plant, scene_graph, head_body: str = "head", X_EC=None) -> StereoCameraPorts:
     """Register a RenderEngineVtk and add the two eye cameras on the robot's head.
 
     Args:
@@ -116,9 +125,9 @@ def add_stereo_cameras(builder, plant, scene_graph, head_body: str = "head", X_E
         head_body: the name of the head body.
         X_EC: the optical frame in each eye frame (a RigidTransform); identity by default.
     Returns:
-        {"sensors": {"left_eye": RgbdSensor, "right_eye": RgbdSensor},
-         "ports": {"left_eye.color_image": OutputPort, "right_eye.color_image": ..., plus
-                   "<eye>.depth_image" and "<eye>.label_image" (ground truth, for tests only)}}
+        StereoCameraPorts: {"left_eye.color_image": OutputPort, "right_eye.color_image": ..., plus
+        "<eye>.depth_image" and "<eye>.label_image" (ground truth, for tests only)}, with
+        ``.sensors`` = {"left_eye": RgbdSensor, "right_eye": RgbdSensor}.
     """
     from pydrake.geometry import MakeRenderEngineVtk
     from pydrake.math import RigidTransform
@@ -143,7 +152,7 @@ def add_stereo_cameras(builder, plant, scene_graph, head_body: str = "head", X_E
         ports[f"{name}.color_image"] = sensor.color_image_output_port()
         ports[f"{name}.depth_image"] = sensor.depth_image_32F_output_port()
         ports[f"{name}.label_image"] = sensor.label_image_output_port()
-    return {"sensors": sensors, "ports": ports}
+    return StereoCameraPorts(ports, sensors)
 
 
 def stereo_rig(plant, plant_context, head_body: str = "head", X_EC=None) -> StereoRig:
