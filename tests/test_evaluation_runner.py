@@ -133,10 +133,16 @@ def test_dask_local_cluster_matches_process_pool(scenes, tmp_path):
         pool = run_episodes(scenes, loops.flaky_loop, tmp_path / "pool", config=config, workers=2, progress=False)
         dask = run_episodes(scenes, loops.flaky_loop, tmp_path / "dask", config=config, workers=2,
                             backend="dask", progress=False)
+        from distributed import LocalCluster
+
+        with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster:
+            remote = run_episodes(scenes[:3], loops.flaky_loop, tmp_path / "remote", config=config,
+                                  scheduler=cluster.scheduler_address, progress=False)
     finally:
         cloudpickle.unregister_pickle_by_value(loops)
     strip = lambda rs: [{k: v for k, v in r.items() if k != "traceback"} for r in outcome(rs)]  # noqa: E731
     assert strip(dask) == strip(pool)
+    assert strip(remote) == strip(pool[:3])
     assert sum(r["status"] == "error" for r in dask) == sum(r["status"] == "error" for r in pool) > 0
 
 

@@ -26,7 +26,7 @@ import traceback
 from collections import Counter, deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -267,25 +267,38 @@ def _run_pool(tasks, episode_fn, config, workers, progress):
         pool.shutdown(wait=not inflight, cancel_futures=True)
 
 
-def _run_dask(tasks, episode_fn, config, workers, scheduler, progress):
-    from distributed import Client, LocalCluster, as_completed
+@contextmanager
+def _dask_client(workers: int, scheduler: str | None):
+    """A Dask client: of the cluster at ``scheduler``, or of a LocalCluster of ``workers`` processes."""
+    from distributed import Client, LocalCluster
 
+    cluster = None
     if scheduler:
         try:
-            client = Client(scheduler, timeout="20s")
+            client = Client(scheduler, timeout="10s")
         except (OSError, TimeoutError) as e:
             raise UserError(f"cannot reach the Dask scheduler at {scheduler}: {e}") from None
-        cluster = None
     else:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=logging.ERROR)
         client = Client(cluster)
     try:
-        futures = {}
-        for i, scene, options in tasks:
-            fut = client.submit(run_one, episode_fn, scene, options, config.timeout_s, pure=False,
-                                key=f"episode-{i}-{options.seed}")
-            futures[fut] = (i, scene, options)
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _run_dask(tasks, episode_fn, config, client, progress):
+    from distributed import as_completed
+
+    futures = {}
+    for i, scene, options in tasks:
+        fut = client.submit(run_one, episode_fn, scene, options, config.timeout_s, pure=False,
+                            key=f"episode-{i}-{options.seed}")
+        futures[fut] = (i, scene, options)
+    try:
         for fut in as_completed(list(futures)):
             i, scene, options = futures.pop(fut)
             try:
@@ -293,9 +306,7 @@ def _run_dask(tasks, episode_fn, config, workers, scheduler, progress):
             except Exception as e:  # a worker killed by this episode, or a failed transfer
                 progress.add(_failure(i, scene, options, f"{type(e).__name__}: {e}"))
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        client.cancel(list(futures))  # interrupted: the cluster stops the rest
 
 
 def run_episodes(scenes: list[Scene], episode_fn: EpisodeFn, out_dir: str | Path, *,
@@ -330,20 +341,21 @@ def run_episodes(scenes: list[Scene], episode_fn: EpisodeFn, out_dir: str | Path
     if workers < 1:
         raise UserError(f"workers must be at least 1, got {workers}")
     out_dir = Path(out_dir)
-    done = prepare_run_dir(out_dir, scenes, config, resume)
-    if command:
-        record_command(out_dir, command)
-    done_keys = {record_key(r) for r in done}
-    tasks = [(i, s, config.options(i)) for i, s in enumerate(scenes)
-             if (i, episode_seed(config.seed, i)) not in done_keys]
-    bar = _Progress(out_dir, len(scenes), done, progress)
-    try:
-        if scheduler or backend == "dask":
-            _run_dask(tasks, episode_fn, config, workers, scheduler, bar)
+    with ExitStack() as stack:
+        # Connect first: an unreachable scheduler leaves the result folder untouched.
+        client = stack.enter_context(_dask_client(workers, scheduler)) if scheduler or backend == "dask" else None
+        done = prepare_run_dir(out_dir, scenes, config, resume)
+        if command:
+            record_command(out_dir, command)
+        done_keys = {record_key(r) for r in done}
+        tasks = [(i, s, config.options(i)) for i, s in enumerate(scenes)
+                 if (i, episode_seed(config.seed, i)) not in done_keys]
+        bar = _Progress(out_dir, len(scenes), done, progress)
+        stack.callback(bar.close)
+        if client is not None:
+            _run_dask(tasks, episode_fn, config, client, bar)
         elif workers == 1:
             _run_serial(tasks, episode_fn, config, bar)
         else:
             _run_pool(tasks, episode_fn, config, workers, bar)
-    finally:
-        bar.close()
     return sorted(bar.records, key=lambda r: r["scene_index"])
