@@ -21,6 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "explore": ("relaff_drake.commands.explore", "behavioural exploration: random actions on object pairs, one CSV row each"),
     "learn": ("relaff_drake.commands.learn", "fit the affordance model from exploration data, write a DC program"),
     "perceive": ("relaff_drake.commands.perceive", "render both eyes, run stereo perception, print each object seen next to the truth"),
+    "validate": ("relaff_drake.commands.validate", "held-out RMSE, log-likelihood, coverage and region accuracy of a model"),
 }
 
 
