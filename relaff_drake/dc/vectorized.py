@@ -1,0 +1,1237 @@
+"""The vectorised engine: a DC / DDC program compiled, over its finite domain, into straight-line
+numpy code that runs on N particles at once.
+
+Compilation ("grounding") walks the clauses symbolically. A logical variable is bound either to a
+ground term (the same for every particle: objects, program constants, the action of a group) or to a
+*register*, an (N,) array that differs between particles (a coordinate, a distance, a sampled value).
+Each proof path of a body becomes a branch with a boolean mask register (the particles where that
+path holds). Comparisons and definedness become mask operations, distributions become masked
+samplers, and a ground random variable is computed once per plan, when first needed. The result is
+a list of small closures (a *plan*) cached per context: the prior, one DDC step per action term,
+one query. Running a plan costs only numpy calls.
+
+What it refuses (VectorizeError, with the reason): recursion through predicates whose truth depends
+on random values, findall over such goals, multivariate gaussians, clause heads whose arguments take
+continuous random values. The reference engine runs those.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from relaff_drake.dc import builtins as bi
+from relaff_drake.dc.check import analyse
+from relaff_drake.dc.errors import DCError, VectorizeError
+from relaff_drake.dc.parser import parse_single, parse_term
+from relaff_drake.dc.program import Program, literal_time
+from relaff_drake.dc.query import normalise_evidence
+from relaff_drake.dc.reference import Prover, _user_var, deref, resolve
+from relaff_drake.dc.terms import (Atom, LList, Num, Struct, Timed, Var, functor_key, is_ground, rename,
+                                   term_vars)
+
+
+class Reg:
+    """A register: an (N,) array computed at run time. kind: 'num' (float), 'sym' (codes into the
+    engine's symbol table), 'bool'. support: the finite set of values it can take, if known."""
+
+    __slots__ = ("i", "kind", "support")
+
+    def __init__(self, i, kind, support=None):
+        self.i, self.kind, self.support = i, kind, support
+
+    def __repr__(self):
+        return f"<r{self.i}:{self.kind}>"
+
+
+# ---- substitution helpers that know registers -------------------------------------------------------
+def _walk(t, s):
+    while isinstance(t, Var) and t in s:
+        t = s[t]
+    return t
+
+
+def _resolve(t, s):
+    t = _walk(t, s)
+    if isinstance(t, Struct):
+        return Struct(t.functor, tuple(_resolve(a, s) for a in t.args))
+    if isinstance(t, LList):
+        return LList(tuple(_resolve(a, s) for a in t.items))
+    if isinstance(t, Timed):
+        return Timed(_resolve(t.term, s), t.time)
+    return t
+
+
+def _has_reg(t) -> bool:
+    if isinstance(t, Reg):
+        return True
+    if isinstance(t, Struct):
+        return any(_has_reg(a) for a in t.args)
+    if isinstance(t, LList):
+        return any(_has_reg(a) for a in t.items)
+    if isinstance(t, Timed):
+        return _has_reg(t.term)
+    return False
+
+
+def _unify(a, b, s, conds):
+    """Unify; equalities that involve registers are appended to ``conds`` (checked per particle)."""
+    a, b = _walk(a, s), _walk(b, s)
+    if isinstance(a, Var):
+        return s if a == b else {**s, a: b}
+    if isinstance(b, Var):
+        return {**s, b: a}
+    if isinstance(a, Reg) or isinstance(b, Reg):
+        if a is b:
+            return s
+        conds.append((a, b))
+        return s
+    if isinstance(a, Struct) and isinstance(b, Struct):
+        if a.functor != b.functor or len(a.args) != len(b.args):
+            return None
+        for x, y in zip(a.args, b.args):
+            s = _unify(x, y, s, conds)
+            if s is None:
+                return None
+        return s
+    if isinstance(a, LList) and isinstance(b, LList):
+        if len(a.items) != len(b.items):
+            return None
+        for x, y in zip(a.items, b.items):
+            s = _unify(x, y, s, conds)
+            if s is None:
+                return None
+        return s
+    return s if a == b else None
+
+
+@dataclass
+class Env:
+    """What a plan sees when it runs."""
+
+    n: int
+    rng: np.random.Generator
+    value: np.ndarray  # (V, n) state values at the current time
+    defined: np.ndarray  # (V, n)
+    ev: dict  # evidence key -> value (float or symbol code)
+
+
+@dataclass
+class Plan:
+    ops: list
+    nreg: int
+    writes: list = field(default_factory=list)  # (row, def, value) state outputs
+    result: object = None  # plan-specific: mask / (def, value) / [(term, mask)]
+    logw: list = field(default_factory=list)  # registers of log-weight increments
+    version: int = 0
+
+    def run(self, env: Env) -> list:
+        R = [None] * self.nreg
+        with np.errstate(all="ignore"):
+            for op in self.ops:
+                op(R, env)
+        return R
+
+
+def _get(R, x):
+    return R[x.i] if isinstance(x, Reg) else x
+
+
+@dataclass
+class ParticleSet:
+    """N particles at time ``t``: each ground state variable (a row, see VectorEngine.state_names)
+    has a value and a defined flag per particle; ``log_weights`` are the particles' log-weights."""
+
+    t: int
+    value: np.ndarray  # (V, N) float64; symbolic values are codes into VectorEngine.symbols
+    defined: np.ndarray  # (V, N) bool
+    log_weights: np.ndarray  # (N,)
+
+    @property
+    def n(self) -> int:
+        return self.log_weights.shape[0]
+
+    def take(self, idx) -> "ParticleSet":
+        """The particles at ``idx`` (e.g. resampling indices)."""
+        return ParticleSet(self.t, self.value[:, idx], self.defined[:, idx], self.log_weights[idx])
+
+    def weights(self) -> np.ndarray:
+        """Normalised weights (sum 1)."""
+        lw = self.log_weights
+        if not np.isfinite(lw).any():
+            raise DCError("every particle has weight zero")
+        w = np.exp(lw - lw[np.isfinite(lw)].max())
+        return w / w.sum()
+
+
+class Compiler:
+    """Builds one plan. ctx: 'prior' | 'step' | 'eval'."""
+
+    def __init__(self, eng: "VectorEngine", ctx: str, action=None, time0: bool = False, ev_keys=frozenset()):
+        self.eng, self.an, self.ctx = eng, eng.an, ctx
+        self.action, self.time0 = action, time0 or ctx == "prior"
+        self.ev_keys = ev_keys
+        self.ops: list = []
+        self.nreg = 0
+        self.memo: dict = {}  # (layer, ground) -> (def, value)
+        self.enum_memo: dict = {}
+        self.active: list = []  # ground variables / predicates being computed (recursion check)
+        self.logw: list = []
+        self.state_keys = self.an.state_keys()
+
+    # ---- registers and ops ------------------------------------------------------------------------
+    def reg(self, kind, support=None) -> Reg:
+        r = Reg(self.nreg, kind, support)
+        self.nreg += 1
+        return r
+
+    def emit(self, op) -> None:
+        self.ops.append(op)
+
+    def fn(self, f, args, kind="num", support=None) -> Reg:
+        """A register computed as f(*args) (args: registers or constants)."""
+        o = self.reg(kind, support)
+        oi = o.i
+        if len(args) == 2 and isinstance(args[0], Reg) and isinstance(args[1], Reg):
+            a, b = args[0].i, args[1].i
+
+            def op(R, E):
+                R[oi] = f(R[a], R[b])
+        elif len(args) == 2 and isinstance(args[0], Reg):
+            a, b = args[0].i, args[1]
+
+            def op(R, E):
+                R[oi] = f(R[a], b)
+        elif len(args) == 2 and isinstance(args[1], Reg):
+            a, b = args[0], args[1].i
+
+            def op(R, E):
+                R[oi] = f(a, R[b])
+        elif len(args) == 1 and isinstance(args[0], Reg):
+            a = args[0].i
+
+            def op(R, E):
+                R[oi] = f(R[a])
+        else:
+            regs = [(j, x.i) for j, x in enumerate(args) if isinstance(x, Reg)]
+            base = list(args)
+
+            def op(R, E):
+                vals = list(base)
+                for j, i in regs:
+                    vals[j] = R[i]
+                R[oi] = f(*vals)
+        self.emit(op)
+        return o
+
+    # masks: None = every particle, False = none, Reg = some
+    def m_and(self, a, b):
+        if a is False or b is False:
+            return False
+        if a is None:
+            return b
+        if b is None:
+            return a
+        return self.fn(np.logical_and, [a, b], "bool")
+
+    def m_or(self, ms):
+        ms = [m for m in ms if m is not False]
+        if not ms:
+            return False
+        if any(m is None for m in ms):
+            return None
+        out = ms[0]
+        for m in ms[1:]:
+            out = self.fn(np.logical_or, [out, m], "bool")
+        return out
+
+    def m_not(self, m):
+        if m is None:
+            return False
+        if m is False:
+            return None
+        return self.fn(np.logical_not, [m], "bool")
+
+    def eq(self, x, y):
+        """Mask where x == y (registers or ground terms)."""
+        if not isinstance(x, Reg):
+            x, y = y, x
+        if not isinstance(x, Reg):
+            return None if _same(x, y) else False
+        if isinstance(y, Reg):
+            if x.kind != y.kind:
+                return False
+            return self.fn(np.equal, [x, y], "bool")
+        if x.kind == "num":
+            return self.fn(np.equal, [x, float(y.value)], "bool") if isinstance(y, Num) else False
+        if x.support is not None and not any(_same(y, v) for v in x.support):
+            return False
+        return self.fn(np.equal, [x, float(self.eng.code(y))], "bool")
+
+    def conds_mask(self, m, conds):
+        for x, y in conds:
+            m = self.m_and(m, self.eq(x, y))
+            if m is False:
+                return False
+        return m
+
+    # ---- arithmetic --------------------------------------------------------------------------------
+    def arith(self, t, s, where):
+        t = _walk(t, s)
+        if isinstance(t, Reg):
+            if t.kind == "num":
+                return t
+            raise VectorizeError(f"{where}: a symbolic random value is used in arithmetic")
+        if isinstance(t, Num):
+            return float(t.value)
+        if isinstance(t, Var):
+            raise DCError(f"{where}: unbound variable {_user_var(t)} in arithmetic")
+        if isinstance(t, Atom) and t.name in bi.CONSTANTS:
+            return bi.CONSTANTS[t.name]
+        if isinstance(t, Struct) and bi.is_arith_op(t.functor, len(t.args)):
+            args = [self.arith(a, s, where) for a in t.args]
+            f = bi.BINARY[t.functor] if len(args) == 2 else bi.UNARY[t.functor]
+            if not any(isinstance(a, Reg) for a in args):
+                return float(bi.apply_op(t.functor, args))
+            return self.fn(f, args)
+        raise DCError(f"{where}: {_resolve(t, s)} is not a number or arithmetic expression")
+
+    # ---- bodies ------------------------------------------------------------------------------------
+    def solve(self, goals, branches, where):
+        for g in goals:
+            out = []
+            for b in branches:
+                out.extend(self.goal(g, b, where))
+            branches = out
+            if not branches:
+                break
+        return branches
+
+    def goal(self, g, b, where):
+        s, m = b
+        term, time = literal_time(_walk(g, s))
+        term = _walk(term, s)
+        if isinstance(term, Var):
+            raise DCError(f"{where}: unbound variable {_user_var(term)} called as a goal")
+        if isinstance(term, Reg):
+            raise VectorizeError(f"{where}: a random value is called as a goal")
+        key = functor_key(term)
+        args = term.args if isinstance(term, Struct) else ()
+        f = key[0]
+        if time is not None:
+            return self.timed_goal(term, time, key, b, where)
+        if f == ",":
+            return self.solve(args, [b], where)
+        if key == ("true", 0):
+            return [b]
+        if key in (("fail", 0), ("false", 0)):
+            return []
+        if key == ("\\+", 1):
+            sub = self.solve((args[0],), [(s, None)], where)
+            nm = self.m_and(m, self.m_not(self.m_or([bm for _, bm in sub])))
+            return [] if nm is False else [(s, nm)]
+        if key == ("~=", 2):
+            rv, rtime = literal_time(_walk(args[0], s))
+            out = []
+            for s2, m2, val in self.rv_matches(rv, rtime, (s, m), where):
+                conds = []
+                s3 = _unify(args[1], val, s2, conds)
+                if s3 is not None:
+                    m3 = self.conds_mask(m2, conds)
+                    if m3 is not False:
+                        out.append((s3, m3))
+            return out
+        if key == ("is", 2):
+            return self.unify_branch(args[0], self._num_term(self.arith(args[1], s, where)), s, m)
+        if f in bi.COMPARE and len(args) == 2:
+            x, y = self.arith(args[0], s, where), self.arith(args[1], s, where)
+            if not isinstance(x, Reg) and not isinstance(y, Reg):
+                return [b] if bool(bi.COMPARE[f](x, y)) else []
+            nm = self.m_and(m, self.fn(bi.COMPARE[f], [x, y], "bool"))
+            return [] if nm is False else [(s, nm)]
+        if key == ("=", 2):
+            return self.unify_branch(args[0], args[1], s, m)
+        if key in (("\\=", 2), ("==", 2), ("\\==", 2)):
+            # eq: mask where the two sides are equal (None: always, False: never)
+            if f == "\\=":
+                conds = []
+                if _unify(args[0], args[1], s, conds) is None:
+                    return [b]
+                eq = self.conds_mask(None, conds)
+            else:
+                x, y = _resolve(args[0], s), _resolve(args[1], s)
+                conds = []
+                r = _unify(x, y, {}, conds) if (_has_reg(x) or _has_reg(y)) else None
+                if r is not None and not r:
+                    eq = self.conds_mask(None, conds)
+                else:
+                    eq = None if x == y else False
+            nm = self.m_and(m, eq if f == "==" else self.m_not(eq))
+            return [] if nm is False else [(s, nm)]
+        if self.eng.registry is not None and key in self.eng.registry:
+            return self.registered(term, b, where)
+        if key in (("between", 3), ("member", 2), ("length", 2), ("findall", 3)):
+            return self.static_call(term, b, where, builtin=True)
+        if key == ("action", 1):
+            out = []
+            if self.action is not None:
+                conds = []
+                s2 = _unify(args[0], self.action, s, conds)
+                if s2 is not None:
+                    m2 = self.conds_mask(m, conds)
+                    if m2 is not False:
+                        out.append((s2, m2))
+            return out + self.inline(term, self.an.static.get(key, ()), b, where)
+        if key in self.an.static_rv:
+            return [(s2, m2) for s2, m2, _ in self.rv_matches(term, None, b, where)]
+        if key in self.an.pure_static and not _has_reg(_resolve(term, s)):
+            return self.static_call(term, b, where)
+        return self.inline(term, self.an.static.get(key, ()), b, where)
+
+    def timed_goal(self, term, time, key, b, where):
+        self.check_time(time, term, where)
+        s, m = b
+        if key in self.an.timed_rv:
+            return [(s2, m2) for s2, m2, _ in self.rv_matches(term, time, b, where)]
+        if key in self.state_keys:
+            if self.ctx == "prior":
+                return self.inline(term, self.an.prior.get(key, ()), b, where)
+            return [(s2, m2) for s2, m2, _ in self.rv_matches(term, time, b, where, facts=True)]
+        return self.inline(term, self.an.same.get(key, ()), b, where)
+
+    def check_time(self, time, term, where):
+        if time == "t+1":
+            raise DCError(f"{where}: {term}:t+1 cannot be used in a body or query")
+        if time == "0" and not self.time0:
+            raise DCError(f"{where}: {term}:0 refers to time 0, but the particles are at a later time")
+
+    def unify_branch(self, x, y, s, m):
+        conds = []
+        s2 = _unify(x, y, s, conds)
+        if s2 is None:
+            return []
+        m2 = self.conds_mask(m, conds)
+        return [] if m2 is False else [(s2, m2)]
+
+    @staticmethod
+    def _num_term(v):
+        return v if isinstance(v, Reg) else Num(v)
+
+    def inline(self, term, clauses, b, where):
+        """Unfold a deterministic predicate: the union of its clauses' branches."""
+        key = functor_key(term)
+        if key in self.active:
+            raise VectorizeError(f"{where}: {key[0]}/{key[1]} is recursive and depends on random values; "
+                                 "the vectorised engine cannot unfold it (use the reference engine)")
+        self.active.append(key)
+        try:
+            s, m = b
+            out = []
+            for c in clauses:
+                if c.dist is not None:
+                    continue
+                mp: dict = {}
+                conds = []
+                s2 = _unify(term, rename(c.head, mp), s, conds)
+                if s2 is None:
+                    continue
+                m2 = self.conds_mask(m, conds)
+                if m2 is False:
+                    continue
+                out.extend(self.solve(tuple(rename(g, mp) for g in c.body), [(s2, m2)], c.where))
+            return out
+        finally:
+            self.active.pop()
+
+    def static_call(self, term, b, where, builtin=False):
+        """A goal independent of random values, answered once by the Prolog prover."""
+        s, m = b
+        goal = _resolve(term, s)
+        if _has_reg(goal):
+            raise VectorizeError(f"{where}: {term.functor}/{len(term.args)} is called with a random value "
+                                 "as argument; the vectorised engine needs it ground")
+        if builtin and goal.functor == "findall":
+            for _k, t, time, _n in __import__("relaff_drake.dc.check", fromlist=["walk"]).walk(goal.args[1]):
+                k = functor_key(t) if isinstance(t, (Atom, Struct)) else None
+                if time is not None or (k not in self.an.pure_static and k not in _PURE_BUILTINS):
+                    raise VectorizeError(f"{where}: findall over {t} collects a different list in each particle; "
+                                         "the vectorised engine cannot do that (the planner uses "
+                                         "VectorEngine.applicable instead)")
+        out = []
+        for binding in self.eng.static_solutions(goal, where):
+            conds = []
+            s2 = _unify(goal, binding, s, conds)
+            if s2 is not None:
+                out.append((s2, m))
+        return out
+
+    def registered(self, term, b, where):
+        pred = self.eng.registry.get(functor_key(term))
+        out = []
+        for s, m in self.split(term, b, where):
+            vals = []
+            for i, a in enumerate(term.args):
+                a = _resolve(a, s)
+                if isinstance(a, Reg):
+                    vals.append(a)
+                elif isinstance(a, Num):
+                    vals.append(float(a.value))
+                elif isinstance(a, Atom):
+                    vals.append(a.name)
+                elif is_ground(a):
+                    vals.append(str(a))
+                else:
+                    raise DCError(f"{where}: argument {i + 1} of {pred.name}/{pred.arity} is unbound")
+            regs = [(j, v.i) for j, v in enumerate(vals) if isinstance(v, Reg)]
+            o = self.reg("bool")
+            oi = o.i
+
+            def op(R, E, vals=vals, regs=regs, oi=oi):
+                args = list(vals)
+                for j, i in regs:
+                    args[j] = R[i]
+                R[oi] = bi.call_registered(pred, args, E.n)
+            self.emit(op)
+            nm = self.m_and(m, o)
+            if nm is not False:
+                out.append((s, nm))
+        return out
+
+    def split(self, term, b, where):
+        """Branches in which every variable of ``term`` bound to a register is replaced by each value
+        of that register's finite support."""
+        branches = [b]
+        for v in term_vars(_unwrap(term)):
+            nxt = []
+            for s, m in branches:
+                x = _walk(v, s)
+                if not isinstance(x, Reg):
+                    nxt.append((s, m))
+                    continue
+                if x.support is None:
+                    raise VectorizeError(f"{where}: {_user_var(v)} takes continuous random values where a ground "
+                                         "term is needed; the vectorised engine needs it finite")
+                for val in x.support:
+                    m2 = self.m_and(m, self.eq(x, val))
+                    if m2 is not False:
+                        nxt.append(({**s, _var_of(v, s): val}, m2))
+            branches = nxt
+        return branches
+
+    # ---- random variables ---------------------------------------------------------------------------
+    def rv_matches(self, rv, time, b, where, facts=False):
+        """[(subst, mask, value)] for every ground random variable (or state fact) matching ``rv``."""
+        layer = "s" if time is None else "c"
+        if time is not None:
+            self.check_time(time, rv, where)
+        key = functor_key(rv)
+        out = []
+        for s, m in self.split(rv, b, where):
+            pat = _resolve(rv, s)
+            grounds = [pat] if is_ground(pat) else [g for g in self.enumerate(layer, key) if _unify(pat, g, {}, []) is not None]
+            for g in grounds:
+                s2 = _unify(pat, g, s, [])
+                if s2 is None:
+                    continue
+                d, val = self.variable(layer, g, where)
+                m2 = self.m_and(m, d)
+                if m2 is not False:
+                    out.append((s2, m2, val))
+        return out
+
+    def source(self, layer, key):
+        """'state' (load from the particles), or the clauses that compute it in this plan."""
+        if layer == "s":
+            return self.an.static.get(key, []) if self.ctx == "prior" else "state"
+        if key in self.state_keys:
+            return self.an.prior.get(key, []) if self.ctx == "prior" else "state"
+        return self.an.same.get(key, [])
+
+    def enumerate(self, layer, key):
+        """Every ground head this plan can produce or load for ``key`` (first-seen order)."""
+        k = (layer, key)
+        if k in self.enum_memo:
+            return self.enum_memo[k]
+        src = self.source(layer, key)
+        if src == "state":
+            found = [g for (ly, g) in self.eng.state_names if ly == layer and functor_key(g) == key]
+        else:
+            saved = (self.ops, self.memo, self.logw)
+            self.ops, self.memo, self.logw = [], dict(self.memo), []
+            try:
+                found = []
+                for c, s, _m in self.clause_branches(src, None):
+                    h = _resolve(c.head, s)
+                    for s2, _m2 in self.split(c.head, (s, None), c.where):
+                        g = _resolve(c.head, s2)
+                        if not is_ground(g):
+                            v = [x for x in term_vars(g)][0]
+                            raise DCError(f"{c.where}: head {g} is not ground: variable {_user_var(v)} is not bound by the body")
+                        if g not in found:
+                            found.append(g)
+            finally:
+                self.ops, self.memo, self.logw = saved
+        self.enum_memo[k] = found
+        return found
+
+    def clause_branches(self, clauses, ground):
+        """(clause, subst, mask) for each proof path of each clause (head unified with ``ground``)."""
+        out = []
+        for c in clauses:
+            mp: dict = {}
+            head = rename(c.head, mp)
+            s0 = {} if ground is None else _unify(head, ground, {}, [])
+            if s0 is None:
+                continue
+            body = tuple(rename(g, mp) for g in c.body)
+            renamed = _Renamed(c, head, mp)
+            for s, m in self.solve(body, [(s0, None)], c.where):
+                out.append((renamed, s, m))
+        return out
+
+    def variable(self, layer, g, where):
+        """(defined mask, value) of the ground variable g in this plan (computed once)."""
+        k = (layer, g)
+        if k in self.memo:
+            return self.memo[k]
+        key = functor_key(g)
+        src = self.source(layer, key)
+        if src == "state":
+            res = self.load(layer, g)
+        else:
+            if k in self.active:
+                raise VectorizeError(f"{where}: {g} depends on itself at one time; the vectorised engine "
+                                     "cannot compute it (use the reference engine)")
+            self.active.append(k)
+            try:
+                pieces = self.clause_branches(src, g)
+                rv = key in (self.an.static_rv if layer == "s" else self.an.timed_rv)
+                res = self.combine(layer, g, pieces) if rv else (self.m_or([m for _c, _s, m in pieces]), None)
+            finally:
+                self.active.pop()
+        self.memo[k] = res
+        return res
+
+    def load(self, layer, g):
+        row = self.eng.state_index.get((layer, g))
+        if row is None:
+            return (False, None)
+        kind, support = self.eng.state_kind[row], self.eng.state_support[row]
+        d, v = self.reg("bool"), self.reg(kind, support)
+        di, vi = d.i, v.i
+
+        def op(R, E):
+            if row < E.value.shape[0]:
+                R[di], R[vi] = E.defined[row], E.value[row]
+            else:
+                R[di], R[vi] = np.zeros(E.n, bool), np.zeros(E.n)
+        self.emit(op)
+        return (d, v if kind != "bool" else None)
+
+    def combine(self, layer, g, pieces):
+        """Sample each proof path's distribution on its particles and merge them into one variable;
+        two clauses applying in one particle is an error naming both."""
+        if not pieces:
+            return (False, None)
+        evk = (layer, g) if (layer, g) in self.ev_keys else None
+        samples = []
+        for c, s, m in pieces:
+            samples.append((c, m) + self.distribution(c, s, evk))
+        # conflicts between clauses (and one clause with different parameters) in one particle
+        for i in range(len(samples)):
+            for j in range(i + 1, len(samples)):
+                ci, mi, _vi, pi, _ = samples[i][:5]
+                cj, mj, _vj, pj, _ = samples[j][:5]
+                if ci.clause is cj.clause and _same_params(pi, pj):
+                    continue
+                both = self.m_and(mi, mj)
+                if both is False:
+                    continue
+                if ci.clause is not cj.clause:
+                    msg = f"{cj.clause.where}: {g} is defined by two clauses in one world: {ci.clause.where} and {cj.clause.where}"
+                    self.emit_check(both, msg)
+                else:
+                    diff = self.m_or([self.m_not(self.eq_param(x, y)) for x, y in zip(pi, pj)])
+                    self.emit_check(self.m_and(both, diff),
+                                    f"{ci.clause.where}: {g} is defined twice by this clause with different parameters")
+        kinds = {sm[2].kind if isinstance(sm[2], Reg) else _const_kind(sm[2]) for sm in samples}
+        if len(kinds) > 1:
+            raise VectorizeError(f"{samples[0][0].clause.where}: {g} takes both numbers and symbols; the "
+                                 "vectorised engine needs one kind per variable")
+        kind = kinds.pop()
+        d = self.m_or([sm[1] for sm in samples])
+        if len(samples) == 1:
+            val = samples[0][2]
+        else:
+            val = samples[-1][2]
+            for c, m, v, _p, _lp in reversed(samples[:-1]):
+                if m is None:
+                    val = v
+                    continue
+                vv = v if isinstance(v, Reg) else self._const_value(v, kind)
+                acc = val if isinstance(val, Reg) else self._const_value(val, kind)
+                support = _union_support([v, val])
+                val = self.fn(np.where, [m, vv, acc], kind, support)
+        if evk is not None:
+            # likelihood weight: log density of the observed value where defined, -inf elsewhere
+            lps = [(m, lp) for _c, m, _v, _p, lp in samples]
+            total = 0.0
+            for m, lp in lps:
+                term = lp if m is None else self.fn(np.where, [m, lp, 0.0])
+                total = term if isinstance(total, float) and total == 0.0 else self.fn(np.add, [total, term])
+            if d is not None:
+                total = self.fn(np.where, [d, total, -np.inf]) if d is not False else -np.inf
+            self.logw.append(total)
+        if isinstance(val, Reg) or kind == "num":
+            pass
+        return (d, val)
+
+    def _const_value(self, v, kind):
+        return float(v.value) if kind == "num" else float(self.eng.code(v))
+
+    def eq_param(self, x, y):
+        if isinstance(x, Reg) or isinstance(y, Reg):
+            return self.fn(np.equal, [x, y], "bool")
+        return None if x == y else False
+
+    def emit_check(self, mask, msg):
+        if mask is False:
+            return
+        if mask is None:
+            raise DCError(msg)
+        mi = mask.i
+
+        def op(R, E):
+            if np.any(R[mi]):
+                raise DCError(msg)
+        self.emit(op)
+
+    def distribution(self, rc, s, evk):
+        """(value, params, logpdf) of one proof path's distribution; with evidence, the value is the
+        observation and logpdf its log density."""
+        c = rc.clause
+        dist = rename(c.dist, rc.mp)
+        name, args, where = dist.functor, dist.args, c.where
+        ev_val = None
+        if evk is not None:
+            ev_val = self.reg("num" if name in bi.NUMERIC else "sym")
+            ei = ev_val.i
+            key = evk
+
+            def op(R, E):
+                R[ei] = E.ev[key]
+            self.emit(op)
+        if name == "val":
+            v = _walk(args[0], s)
+            if isinstance(v, Struct) and bi.is_arith_op(v.functor, len(v.args)):
+                v = self._num_term(self.arith(v, s, where))
+            else:
+                v = _resolve(v, s)
+            if not isinstance(v, Reg) and not is_ground(v):
+                raise DCError(f"{where}: val({v}) is not ground")
+            params = (v,)
+            if ev_val is None:
+                return v, params, None
+            kind = v.kind if isinstance(v, Reg) else _const_kind(v)
+            ev_val.kind = kind
+            eq = self.eq_value(ev_val, v, kind)
+            return ev_val, params, self.fn(np.where, [eq, 0.0, -np.inf]) if isinstance(eq, Reg) else (0.0 if eq is None else -np.inf)
+        if name in ("finite", "uniform", "bool"):
+            probs, values = self.finite_parts(name, args, s, where)
+            kind = "num" if all(isinstance(v, Num) for v in values) else "sym"
+            table = np.array([float(v.value) if kind == "num" else float(self.eng.code(v)) for v in values])
+            params = tuple(probs) + tuple(values)
+            if ev_val is not None:
+                ev_val.kind = kind
+                ev_val.support = tuple(values)
+                ei = ev_val.i
+                o = self.reg("num")
+                oi = o.i
+                pregs = [(j, p.i) for j, p in enumerate(probs) if isinstance(p, Reg)]
+                pbase = list(probs)
+
+                def op(R, E):
+                    ps = list(pbase)
+                    for j, i in pregs:
+                        ps[j] = R[i]
+                    x = R[ei]
+                    tot = 0.0
+                    for q, v in zip(ps, table):
+                        tot = tot + np.where(x == v, q, 0.0)
+                    with np.errstate(divide="ignore"):
+                        R[oi] = np.log(tot) * np.ones(E.n)
+                self.emit(op)
+                return ev_val, params, o
+            if len(values) == 1:
+                return values[0], params, None
+            o = self.reg(kind, tuple(values))
+            oi = o.i
+            pregs = [(j, p.i) for j, p in enumerate(probs) if isinstance(p, Reg)]
+            pbase = list(probs)
+
+            def op(R, E):
+                ps = list(pbase)
+                for j, i in pregs:
+                    ps[j] = R[i]
+                R[oi] = table[bi.sample_index(ps, E.rng, E.n)]
+            self.emit(op)
+            return o, params, None
+        if name == "gaussian" and isinstance(_walk(args[0], s), LList):
+            raise VectorizeError(f"{where}: multivariate gaussian is not vectorised (use the reference engine)")
+        params = [self.arith(a, s, where) for a in args]
+        if not any(isinstance(p, Reg) for p in params):
+            bi.check_numeric_params(name, params, where)
+        else:
+            self.runtime_param_check(name, params, where)
+        if ev_val is not None:
+            lp = self.fn(lambda x, *p: bi.logpdf_numeric(name, list(p), x), [ev_val] + params)
+            return ev_val, tuple(params), lp
+        o = self.reg("num")
+        oi = o.i
+        pregs = [(j, p.i) for j, p in enumerate(params) if isinstance(p, Reg)]
+        pbase = list(params)
+
+        def op(R, E):
+            ps = list(pbase)
+            for j, i in pregs:
+                ps[j] = R[i]
+            R[oi] = bi.sample_numeric(name, ps, E.rng, E.n)
+        self.emit(op)
+        return o, tuple(params), None
+
+    def eq_value(self, ev_reg, v, kind):
+        if isinstance(v, Reg):
+            return self.fn(np.equal, [ev_reg, v], "bool")
+        target = float(v.value) if kind == "num" else float(self.eng.code(v))
+        return self.fn(lambda x, t: np.isclose(x, t, rtol=1e-9, atol=1e-9), [ev_reg, target], "bool")
+
+    def runtime_param_check(self, name, params, where):
+        """Parameters that vary per particle are checked when the plan runs (on every particle: a
+        program whose parameters are invalid anywhere is refused, as the reference would)."""
+        pregs = [(j, p.i) for j, p in enumerate(params) if isinstance(p, Reg)]
+        pbase = list(params)
+
+        def op(R, E):
+            ps = list(pbase)
+            for j, i in pregs:
+                ps[j] = R[i]
+            bi.check_numeric_params(name, ps, where)
+        self.emit(op)
+
+    def finite_parts(self, name, args, s, where):
+        lst = _resolve(args[0], s)
+        if name == "bool":
+            p = self.arith(args[0], s, where)
+            probs, values = [p, (1 - p) if not isinstance(p, Reg) else self.fn(np.subtract, [1.0, p])], [Atom("true"), Atom("false")]
+        elif name == "uniform":
+            if not isinstance(lst, LList) or not lst.items:
+                raise DCError(f"{where}: uniform takes a non-empty list of values, got {lst}")
+            values = list(lst.items)
+            probs = [1.0 / len(values)] * len(values)
+        else:
+            if not isinstance(lst, LList) or not all(isinstance(i, Struct) and i.functor == ":" for i in lst.items):
+                raise DCError(f"{where}: finite takes a list [P1:V1, ...], got {lst}")
+            probs = [self.arith(i.args[0], s, where) for i in lst.items]
+            values = [i.args[1] for i in lst.items]
+        for i, v in enumerate(values):
+            if isinstance(v, Struct) and bi.is_arith_op(v.functor, len(v.args)):
+                v = self._num_term(self.arith(v, s, where))
+            if isinstance(v, Reg) or not is_ground(v):
+                raise VectorizeError(f"{where}: a value of {name} is not a constant; the vectorised engine needs a "
+                                     "finite support known at grounding")
+            values[i] = v
+        if any(isinstance(p, Reg) for p in probs):
+            pregs = [(j, p.i) for j, p in enumerate(probs) if isinstance(p, Reg)]
+            pbase = list(probs)
+
+            def op(R, E):
+                ps = list(pbase)
+                for j, i in pregs:
+                    ps[j] = R[i]
+                bi.check_probabilities(ps, where)
+            self.emit(op)
+        else:
+            bi.check_probabilities(probs, where)
+        return probs, values
+
+    # ---- state outputs --------------------------------------------------------------------------------
+    def state_writes(self, layer, g, d, val, kind_hint=None):
+        kind = "bool" if val is None else (val.kind if isinstance(val, Reg) else _const_kind(val))
+        support = None if val is None else (val.support if isinstance(val, Reg) else (val,))
+        row = self.eng.state_row((layer, g), kind, support)
+        if val is not None and not isinstance(val, Reg):
+            val = self._const_value(val, kind)
+        return (row, d, val)
+
+
+class _Renamed:
+    """A clause with its head renamed for one use (keeps the variable mapping for its distribution)."""
+
+    __slots__ = ("clause", "head", "mp")
+
+    def __init__(self, clause, head, mp):
+        self.clause, self.head, self.mp = clause, head, mp
+
+    @property
+    def where(self):
+        return self.clause.where
+
+
+_PURE_BUILTINS = {("is", 2), ("=", 2), ("\\=", 2), ("==", 2), ("\\==", 2), ("<", 2), (">", 2), ("=<", 2),
+                  (">=", 2), ("=:=", 2), ("=\\=", 2), ("between", 3), ("member", 2), ("length", 2),
+                  ("true", 0), ("fail", 0), ("false", 0), (",", 2), ("\\+", 1), ("findall", 3)}
+
+
+def _unwrap(t):
+    return t.term if isinstance(t, Timed) else t
+
+
+def _var_of(v, s):
+    """The last variable of a binding chain (the one bound to the register)."""
+    while True:
+        nxt = s.get(v)
+        if isinstance(nxt, Var):
+            v = nxt
+        else:
+            return v
+
+
+def _same(a, b) -> bool:
+    return a == b
+
+
+def _const_kind(v) -> str:
+    return "num" if isinstance(v, Num) else "sym"
+
+
+def _same_params(a, b) -> bool:
+    if len(a) != len(b):
+        return False
+    return all((x is y) or (not isinstance(x, Reg) and not isinstance(y, Reg) and x == y) for x, y in zip(a, b))
+
+
+def _union_support(vals):
+    out = []
+    for v in vals:
+        sup = v.support if isinstance(v, Reg) else (v,)
+        if sup is None:
+            return None
+        for x in sup:
+            if x not in out:
+                out.append(x)
+    return tuple(out)
+
+
+class VectorEngine:
+    """The vectorised DC / DDC engine.
+
+    Args:
+        program: a Program (parsed, with scene facts added).
+        actions: the ground action terms a step can take (text like "tap(o1,right,10)" or terms);
+            ``step`` takes indices into this list.
+        registry: the PredicateRegistry of vectorised built-ins (default: the global one).
+    """
+
+    name = "vectorized"
+
+    def __init__(self, program: Program, actions=(), registry=None):
+        self.program = program
+        self.registry = registry if registry is not None else bi.REGISTRY
+        self.an = analyse(program, self.registry)
+        self.actions = [parse_single(a, "action") if isinstance(a, str) else a for a in actions]
+        self.action_names = [str(a) for a in self.actions]
+        self.symbols: list = []
+        self._codes: dict = {}
+        self.state_names: list = []  # (layer, ground term); layer 's' static, 'c' current time
+        self.state_index: dict = {}
+        self.state_kind: list = []
+        self.state_support: list = []
+        self._version = 0  # bumps when the state layout or a support grows: dependent plans recompile
+        self._plans: dict = {}
+        self._static_memo: dict = {}
+        self._prover = Prover(self.an, None)
+        self._plan_prior(frozenset())  # compile now: refusals and program errors surface at build
+
+    # ---- symbols and state layout ----------------------------------------------------------------------
+    def code(self, term) -> int:
+        c = self._codes.get(term)
+        if c is None:
+            c = self._codes[term] = len(self.symbols)
+            self.symbols.append(term)
+        return c
+
+    def state_row(self, name, kind, support) -> int:
+        row = self.state_index.get(name)
+        if row is None:
+            row = self.state_index[name] = len(self.state_names)
+            self.state_names.append(name)
+            self.state_kind.append(kind)
+            self.state_support.append(support)
+            self._version += 1
+            return row
+        if self.state_kind[row] != kind:
+            raise VectorizeError(f"{name[1]} takes both {self.state_kind[row]} and {kind} values")
+        old = self.state_support[row]
+        new = None if old is None or support is None else tuple(dict.fromkeys(old + support))
+        if new != old:
+            self.state_support[row] = new
+            self._version += 1
+        return row
+
+    def static_solutions(self, goal, where):
+        """Solutions of a goal that depends on no random variable (memoised): instances of ``goal``."""
+        hit = self._static_memo.get(goal)
+        if hit is None:
+            hit = [resolve(goal, s) for s in self._prover.solve((goal,), {}, where)]
+            self._static_memo[goal] = hit
+        return hit
+
+    # ---- plans ---------------------------------------------------------------------------------------
+    def _plan_prior(self, evk):
+        key = ("prior", evk)
+        if key in self._plans:
+            return self._plans[key]
+        cp = Compiler(self, "prior", ev_keys=evk)
+        writes = []
+        for layer, keys in (("s", sorted(self.an.static_rv)), ("c", sorted(self.an.prior))):
+            for key_ in keys:
+                for g in cp.enumerate(layer, key_):
+                    d, v = cp.variable(layer, g, "prior")
+                    writes.append(cp.state_writes(layer, g, d, v))
+        plan = Plan(cp.ops, cp.nreg, writes, logw=cp.logw)
+        self._plans[key] = plan
+        return plan
+
+    def _plan_step(self, k: int, evk):
+        key = ("step", k, evk)
+        if key in self._plans:
+            return self._plans[key]
+        cp = Compiler(self, "step", action=self.actions[k], ev_keys=evk)
+        tables: dict = {}
+        for key_, cs in sorted(self.an.trans.items()):
+            for rc, s, m in cp.clause_branches(cs, None):
+                for s2, m2 in cp.split(rc.head, (s, m), rc.where):
+                    g = _resolve(rc.head, s2)
+                    if not is_ground(g):
+                        v = term_vars(g)[0]
+                        raise DCError(f"{rc.where}: head {g} is not ground: variable {_user_var(v)} is not bound by the body")
+                    tables.setdefault(g, []).append((rc, s2, m2))
+        writes = []
+        for g, pieces in tables.items():
+            if functor_key(g) in self.an.timed_rv:
+                d, v = cp.combine("c", g, pieces)
+            else:
+                d, v = cp.m_or([m for _c, _s, m in pieces]), None
+            writes.append(cp.state_writes("c", g, d, v))
+        plan = Plan(cp.ops, cp.nreg, writes, logw=cp.logw)
+        self._plans[key] = plan
+        return plan
+
+    def _plan_eval(self, what, body_key, build, time0, evk):
+        key = ("eval", what, body_key, time0, evk)
+        plan = self._plans.get(key)
+        if plan is not None and plan.version == self._version:
+            return plan
+        cp = Compiler(self, "eval", time0=time0, ev_keys=evk)
+        result = build(cp)
+        plan = Plan(cp.ops, cp.nreg, result=result, logw=cp.logw, version=self._version)
+        self._plans[key] = plan
+        return plan
+
+    # ---- running ---------------------------------------------------------------------------------------
+    def _ev_values(self, evd: dict) -> dict:
+        return {k: (float(v.value) if isinstance(v, Num) else float(self.code(v))) for k, v in evd.items()}
+
+    def _logw(self, plan, R, n):
+        out = np.zeros(n)
+        for lw in plan.logw:
+            out = out + _get(R, lw)
+        return out
+
+    def prior(self, n: int, rng: np.random.Generator, evidence=None) -> ParticleSet:
+        """N particles from the :0 prior (and static random variables); evidence on them weights."""
+        evd = {k: v for k, v in normalise_evidence(evidence).items()
+               if k[0] == "s" or functor_key(k[1]) in self.an.state_keys()}
+        plan = self._plan_prior(frozenset(evd))
+        V = len(self.state_names)
+        env = Env(n, rng, np.zeros((0, n)), np.zeros((0, n), bool), self._ev_values(evd))
+        R = plan.run(env)
+        value, defined = np.zeros((V, n)), np.zeros((V, n), bool)
+        self._write(plan, R, value, defined, slice(None))
+        logw = self._logw(plan, R, n) + self._missing_evidence(evd, defined)
+        return ParticleSet(0, value, defined, logw)
+
+    def _missing_evidence(self, evd, defined):
+        out = np.zeros(defined.shape[1])
+        for k in evd:
+            row = self.state_index.get(k)
+            if row is None:
+                out[:] = -np.inf
+        return out
+
+    @staticmethod
+    def _write(plan, R, value, defined, idx):
+        for row, d, v in plan.writes:
+            if d is False:
+                continue
+            dv = True if d is None else R[d.i]
+            defined[row, idx] = dv
+            if v is not None:
+                value[row, idx] = _get(R, v)
+
+    def action_index(self, action) -> int:
+        """Index of an action term (text or term) in ``actions``, adding it if new."""
+        t = parse_single(action, "action") if isinstance(action, str) else action
+        try:
+            return self.actions.index(t)
+        except ValueError:
+            self.actions.append(t)
+            self.action_names.append(str(t))
+            return len(self.actions) - 1
+
+    def step(self, ps: ParticleSet, actions, rng: np.random.Generator, evidence=None) -> ParticleSet:
+        """One DDC step: the particle set at t+1 after each particle's action.
+
+        Args:
+            ps: particles at time t.
+            actions: an int (N,) array of indices into ``self.actions``, one int, or one action term/text.
+            rng: the random generator.
+            evidence: about state variables at t+1 (likelihood weighting), e.g. {"coordX(o1):t": 3.2}.
+        Returns:
+            a new ParticleSet at t+1 (log-weights carried over, plus evidence).
+        """
+        n = ps.n
+        if isinstance(actions, (str, Struct, Atom)):
+            actions = self.action_index(actions)
+        acts = np.asarray(actions)
+        if acts.ndim == 0:
+            acts = np.full(n, int(acts))
+        if acts.shape != (n,) or (n and (acts.min() < 0 or acts.max() >= len(self.actions))):
+            raise DCError(f"step: actions must be {n} indices into the {len(self.actions)} action terms")
+        evd = normalise_evidence(evidence)
+        evk = frozenset(evd)
+        uniq = np.unique(acts)
+        plans = {int(k): self._plan_step(int(k), evk) for k in uniq}
+        V = len(self.state_names)
+        value, defined = np.zeros((V, n)), np.zeros((V, n), bool)
+        srows = [r for r, (ly, _g) in enumerate(self.state_names) if ly == "s" and r < ps.value.shape[0]]
+        if srows:
+            value[srows], defined[srows] = ps.value[srows], ps.defined[srows]
+        logw = ps.log_weights.copy()
+        evv = self._ev_values(evd)
+        if len(uniq) == 1:
+            plan = plans[int(uniq[0])]
+            R = plan.run(Env(n, rng, ps.value, ps.defined, evv))
+            self._write(plan, R, value, defined, slice(None))
+            logw += self._logw(plan, R, n)
+        else:
+            order = np.argsort(acts, kind="stable")
+            bounds = np.flatnonzero(np.diff(acts[order])) + 1
+            for idx in np.split(order, bounds):
+                plan = plans[int(acts[idx[0]])]
+                R = plan.run(Env(len(idx), rng, ps.value[:, idx], ps.defined[:, idx], evv))
+                self._write(plan, R, value, defined, idx)
+                logw[idx] += self._logw(plan, R, len(idx))
+        for k in evd:
+            row = self.state_index.get(k)
+            if row is None:
+                logw[:] = -np.inf
+            else:
+                logw[~defined[row]] = -np.inf
+        return ParticleSet(ps.t + 1, value, defined, logw)
+
+    def _eval(self, ps, what, text, build, rng, evidence):
+        evd = {k: v for k, v in normalise_evidence(evidence).items()
+               if k[0] == "c" and functor_key(k[1]) in self.an.same}
+        plan = self._plan_eval(what, text, build, ps.t == 0, frozenset(evd))
+        R = plan.run(Env(ps.n, rng, ps.value, ps.defined, self._ev_values(evd)))
+        return plan, R, self._logw(plan, R, ps.n)
+
+    def holds(self, ps: ParticleSet, body, rng: np.random.Generator, evidence=None):
+        """Where ``body`` (text like "goal:t", or literals) holds: (bool (N,), log-weight increments (N,))
+        from evidence on same-time variables."""
+        goals = parse_term(body, "query") if isinstance(body, str) else tuple(body)
+
+        def build(cp):
+            return cp.m_or([m for _s, m in cp.solve(goals, [({}, None)], "query")])
+        plan, R, lw = self._eval(ps, "holds", goals, build, rng, evidence)
+        return _mask(plan.result, R, ps.n), lw
+
+    def value(self, ps: ParticleSet, term, rng: np.random.Generator, evidence=None):
+        """(values (N,), defined (N,), log-weight increments) of a ground numeric random variable."""
+        t = parse_single(term, "term") if isinstance(term, str) else term
+        rv, time = literal_time(t)
+
+        def build(cp):
+            ms = cp.rv_matches(rv, time, ({}, None), "expect")
+            if not ms:
+                return (False, 0.0)
+            _s, d, v = ms[0]
+            if isinstance(v, Reg) and v.kind != "num" or (not isinstance(v, Reg) and not isinstance(v, Num)):
+                raise DCError(f"{t} has symbolic values; expectation needs numbers")
+            return (d, v if isinstance(v, Reg) else float(v.value))
+        plan, R, lw = self._eval(ps, "value", t, build, rng, evidence)
+        d, v = plan.result
+        vals = np.broadcast_to(np.asarray(_get(R, v), float), (ps.n,)).copy()
+        return vals, _mask(d, R, ps.n), lw
+
+    def applicable(self, ps: ParticleSet, pattern="applicable(A):t", rng=None, actions=None):
+        """The applicability matrix.
+
+        Args:
+            ps: particles.
+            pattern: a literal with one unbound variable, the action, e.g. ``applicable(A):t``.
+            rng: needed only if applicability depends on same-time random variables.
+            actions: order the columns by this list of action terms (default: the ground terms the
+                program derives, in grounding order).
+        Returns:
+            (list of action texts, bool matrix (N, n_actions)).
+        """
+        lit = parse_single(pattern, "pattern") if isinstance(pattern, str) else pattern
+        vs = term_vars(lit)
+        if len(vs) != 1:
+            raise DCError(f"applicable: {pattern} must have exactly one variable (the action)")
+        a = vs[0]
+
+        def build(cp):
+            table: dict = {}
+            for s, m in cp.solve((lit,), [({}, None)], "applicable"):
+                for s2, m2 in cp.split(a, (s, m), "applicable"):
+                    g = _resolve(a, s2)
+                    if not is_ground(g):
+                        raise DCError(f"applicable: {pattern} leaves the action {g} unbound")
+                    table.setdefault(g, []).append(m2)
+            return [(g, cp.m_or(ms)) for g, ms in table.items()]
+        plan, R, _lw = self._eval(ps, "applicable", lit, build, rng or np.random.default_rng(0), None)
+        terms = [g for g, _m in plan.result]
+        if actions is not None:
+            cols = [parse_single(x, "action") if isinstance(x, str) else x for x in actions]
+        else:
+            cols = terms
+        mat = np.zeros((ps.n, len(cols)), bool)
+        by = {g: m for g, m in plan.result}
+        for j, g in enumerate(cols):
+            if g in by:
+                mat[:, j] = _mask(by[g], R, ps.n)
+        return [str(g) for g in cols], mat
+
+    def get(self, ps: ParticleSet, name):
+        """(values, defined) of a state variable, e.g. "coordX(o1):t" (symbols decode via ``symbols``)."""
+        t = parse_single(name, "state variable") if isinstance(name, str) else name
+        rv, time = literal_time(t)
+        row = self.state_index.get(("s" if time is None else "c", rv))
+        if row is None or row >= ps.value.shape[0]:
+            raise DCError(f"{name} is not a state variable (state: {', '.join(self.state_text())})")
+        return ps.value[row], ps.defined[row]
+
+    def state_text(self) -> list[str]:
+        return [str(g) + ("" if ly == "s" else ":t") for ly, g in self.state_names]
+
+
+def _mask(m, R, n):
+    if m is None:
+        return np.ones(n, bool)
+    if m is False:
+        return np.zeros(n, bool)
+    return np.broadcast_to(R[m.i], (n,)).copy()
