@@ -11,7 +11,7 @@ from relaff_drake.evaluation.goals import Placed, goal_holds
 from relaff_drake.evaluation.scenegen import (
     WORKSPACE_X_CM, WORKSPACE_Y_CM, GenerationSpec, estimate_actions, generate_scenes,
 )
-from relaff_drake.scene import load_scene_list
+from relaff_drake.scene import load_scene_list, parse_scene
 
 S, B = "sprism", "bprism"
 
@@ -101,22 +101,41 @@ def test_relaff_scenes_refuses_bad_arguments(tmp_path, capsys, args, message):
     assert message in capsys.readouterr().err
 
 
-def _dc_goal_evaluator():
-    """The DC engine's way to evaluate a goal file on a scene, once the engine exists."""
+def _dc_engines():
+    """The DC engines (reference and vectorised) and the probability query, once they exist."""
     try:
-        from relaff_drake.dc import evaluate_goal  # noqa: F401  (the planning issue's entry point)
-    except ImportError:
-        return None
-    return evaluate_goal
+        from relaff_drake.dc.program import Program
+        from relaff_drake.dc.query import probability
+        from relaff_drake.dc.reference import ReferenceEngine
+        from relaff_drake.dc.vectorized import VectorEngine
+    except ImportError as e:
+        pytest.skip(f"the DC engine is not built yet ({e}); this test compares planning/goals/*.dc with "
+                    "relaff_drake/evaluation/goals.py once it is")
+    return Program, probability, (ReferenceEngine, VectorEngine)
+
+
+BOUNDARY_SCENES = [  # where a strict/non-strict slip would show: 10 cm apart, y = 40, equal x
+    [("sprism_a", 0, 30), ("bprism_a", 6, 38)],
+    [("sprism_a", 5, 41), ("bprism_a", 5, 60)],
+    [("sprism_a", 9, 40), ("bprism_a", -9, 55)],
+    [("sprism_a", 9, 40.1), ("bprism_a", -9, 55), ("bprism_b", -20, 20)],
+    [("bprism_a", 0, 30), ("bprism_b", 20, 50)],  # no sprism
+]
 
 
 def test_dc_goal_clauses_agree_with_the_python_predicates(paper_list):
+    Program, probability, engines = _dc_engines()
     goals_dir = Path(__file__).resolve().parents[1] / "planning" / "goals"
-    evaluate = _dc_goal_evaluator()
-    if not goals_dir.exists() or evaluate is None:
-        pytest.skip("needs planning/goals/goal*.dc and a DC goal evaluator "
-                    "(relaff_drake.dc.evaluate_goal(goal_file, scene) -> bool); not built yet")
-    _, made = paper_list
-    for scene, _ in made[::3]:
+    if not goals_dir.exists():
+        pytest.skip("planning/goals/ (the DC goal library) is not there yet")
+    boundary = [parse_scene({"objects": [{"id": f"o{i + 1}", "model": m, "x": x, "y": y}
+                                          for i, (m, x, y) in enumerate(objs)]}, f"boundary[{k}]")
+                for k, objs in enumerate(BOUNDARY_SCENES)]
+    scenes = boundary + [s for s, _ in paper_list[1][::3]]
+    for scene in scenes:
         for goal in (1, 2, 3, 4):
-            assert evaluate(goals_dir / f"goal{goal}.dc", scene) == goal_holds(goal, scene), (scene.name, goal)
+            program = Program.from_file(goals_dir / f"goal{goal}.dc")
+            program.add_scene(scene)
+            for engine in engines:
+                p = probability(engine(program), "goal:t", n=1, seed=0)
+                assert (p == 1.0) == goal_holds(goal, scene), (scene.name or scene.source, goal, engine.__name__, p)
