@@ -1,0 +1,47 @@
+"""The real loops behind `relaff eval` (issue 6), through the harness: skipped until they exist."""
+
+import importlib
+
+import pytest
+
+from relaff_drake.evaluation.loops import LOOPS, resolve_episode_fn
+from relaff_drake.evaluation.runner import RunConfig, run_episodes
+from relaff_drake.evaluation.scenegen import GenerationSpec, generate_scenes
+
+
+def loop_or_skip(world):
+    module = LOOPS[world].split(":")[0]
+    try:
+        importlib.import_module(module)
+    except ModuleNotFoundError as e:
+        if e.name and module.startswith(e.name):
+            pytest.skip(f"{LOOPS[world]} is not built yet (issue 6)")
+        raise
+    return resolve_episode_fn(world)
+
+
+def strip_times(records):
+    return [{k: v for k, v in r.items() if k not in ("episode_seconds", "plan_seconds")} for r in records]
+
+
+@pytest.fixture(scope="module")
+def small_list():
+    return [s for s, _ in generate_scenes(GenerationSpec(goals=(1, 2), objects=(2,), configs=1, seed=0))]
+
+
+def test_model_world_is_deterministic_under_a_seed(small_list, tmp_path):
+    fn = loop_or_skip("model")
+    config = RunConfig(seed=3, world="model", perception="truth")
+    a = run_episodes(small_list, fn, tmp_path / "a", config=config, workers=1, progress=False)
+    b = run_episodes(small_list, fn, tmp_path / "b", config=config, workers=1, progress=False)
+    assert all(r["status"] == "ok" for r in a), [r["error"] for r in a]
+    assert strip_times(a) == strip_times(b)
+
+
+@pytest.mark.slow
+def test_physics_loop_runs_through_the_harness(small_list, tmp_path):
+    fn = loop_or_skip("physics")
+    recs = run_episodes(small_list[:1], fn, tmp_path, config=RunConfig(seed=1, perception="truth"),
+                        workers=1, progress=False)
+    assert recs[0]["status"] == "ok", recs[0]["error"]
+    assert len(recs[0]["plan_seconds"]) >= 1
