@@ -15,6 +15,8 @@ from relaff_drake.errors import UserError
 
 # name -> (module, one-line help). Add a command by adding a line here and a module.
 COMMANDS: dict[str, tuple[str, str]] = {
+    "query": ("relaff_drake.commands.query", "probability of a body (or expectation) under a DC program, given evidence"),
+    "rollout": ("relaff_drake.commands.rollout", "probability of a body after a sequence of actions from the :0 prior"),
     "scenes": ("relaff_drake.commands.scenes", "write a scene list of starting configurations for the evaluation"),
     "eval": ("relaff_drake.commands.eval", "run the closed loop on a scene list: results.json, Table 8, Figure 13"),
     "report": ("relaff_drake.commands.report", "docs/results.md from result folders of `relaff eval`"),

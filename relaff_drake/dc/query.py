@@ -29,6 +29,8 @@ def normalise_evidence(evidence) -> dict:
     Accepts None, a list of ``"T ~= V"`` strings, or a dict {term or text: value (number, text or term)}."""
     if not evidence:
         return {}
+    if isinstance(evidence, dict) and all(isinstance(k, tuple) and len(k) == 2 and k[0] in ("s", "c") for k in evidence):
+        return dict(evidence)  # already normalised
     items = []
     if isinstance(evidence, dict):
         for k, v in evidence.items():

@@ -1,0 +1,99 @@
+"""relaff query: the probability of a body, or the expectation of a random variable, given evidence,
+under a DC program (optionally with a scene's facts added)."""
+
+from __future__ import annotations
+
+import json
+
+from relaff_drake.errors import UserError
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("program", help="the DC program (.dc)")
+    what = parser.add_mutually_exclusive_group(required=True)
+    what.add_argument("--query", help='a body, e.g. "displ(o1) ~= D, D > 6"')
+    what.add_argument("--expect", help='a ground random variable, e.g. "displ(o1)"')
+    add_common(parser)
+
+
+def add_common(parser) -> None:
+    parser.add_argument("--evidence", action="append", default=[], metavar="'T ~= V'",
+                        help="evidence (repeatable), e.g. \"coordX(o1):t ~= 3.5\"")
+    parser.add_argument("--scene", help="a scene file: adds object/1, shape/2, coordX(Id):0 and coordY(Id):0")
+    parser.add_argument("--samples", type=int, default=10000, help="number of samples (default 10000)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--engine", choices=("vectorized", "reference"), default="vectorized")
+    parser.add_argument("--json", action="store_true", help="print JSON")
+
+
+def load_program(args):
+    """The program with the scene's facts; skipped-directive notes go to stderr."""
+    from relaff_drake.dc import Program
+
+    program = Program.from_file(args.program)
+    if args.scene:
+        from relaff_drake.scene import load_scene
+        program.add_scene(load_scene(args.scene))
+    program.warn_notes()
+    if args.samples < 1:
+        raise UserError(f"--samples must be >= 1, got {args.samples}")
+    return program
+
+
+def make_engine(program, kind: str, actions=()):
+    """The requested engine; a program the vectorised engine refuses runs on the reference engine
+    with a warning (never a silently different answer)."""
+    import sys
+
+    from relaff_drake.dc import ReferenceEngine, VectorEngine, VectorizeError
+
+    if kind == "vectorized":
+        try:
+            return VectorEngine(program, actions=actions)
+        except VectorizeError as e:
+            print(f"warning: the vectorised engine cannot run this program ({e}); using the reference engine",
+                  file=sys.stderr)
+    return ReferenceEngine(program)
+
+
+def run_with_fallback(fn, engine, program):
+    """Run ``fn(engine)``; if the vectorised engine refuses a query at compile time, rerun on the
+    reference engine with a warning."""
+    import sys
+
+    from relaff_drake.dc import ReferenceEngine, VectorizeError
+
+    try:
+        return fn(engine), engine
+    except VectorizeError as e:
+        if engine.name == "reference":
+            raise
+        print(f"warning: the vectorised engine cannot run this query ({e}); using the reference engine",
+              file=sys.stderr)
+        ref = ReferenceEngine(program)
+        return fn(ref), ref
+
+
+def print_result(args, key: str, value: float, what: str, engine) -> None:
+    if args.json:
+        print(json.dumps({key: value, "samples": args.samples}))
+    else:
+        given = f" | {', '.join(args.evidence)}" if args.evidence else ""
+        label = "P" if key == "probability" else "E"
+        print(f"{label}({what}{given}) = {value:.6g}  ({args.samples} samples, {engine.name} engine, seed {args.seed})")
+
+
+def run(args) -> int:
+    from relaff_drake.dc import expectation, probability
+
+    program = load_program(args)
+    engine = make_engine(program, args.engine)
+    if args.query is not None:
+        p, engine = run_with_fallback(
+            lambda e: probability(e, args.query, args.evidence, n=args.samples, seed=args.seed), engine, program)
+        print_result(args, "probability", p, args.query, engine)
+    else:
+        v, engine = run_with_fallback(
+            lambda e: expectation(e, args.expect, args.evidence, n=args.samples, seed=args.seed), engine, program)
+        print_result(args, "expectation", v, args.expect, engine)
+    return 0
