@@ -167,3 +167,24 @@ def test_faults_text_round_trip():
     assert str(f) == "perception-noise=1,friction=±0.3,missed-detection=0.1"
     assert parse_faults(str(f)) == f and Faults.from_dict(f.to_dict()) == f
     assert Faults().clean and not f.clean and str(Faults()) == "none"
+
+
+def test_faults_applied_from_a_seed():
+    import numpy as np
+
+    f = parse_faults("perception-noise=1,friction=±0.3,missed-detection=0.25,action-noise=0.5")
+    rng = np.random.default_rng(0)
+    factors = f.friction_factors([f"o{i}" for i in range(2000)], rng)
+    values = np.array(list(factors.values()))
+    assert values.min() >= 0.7 and values.max() <= 1.3 and abs(values.mean() - 1) < 0.02
+    seen = np.mean([f.detected(rng) for _ in range(4000)])
+    assert seen == pytest.approx(0.75, abs=0.03)
+    centres = np.array([f.perturb_observation([10, 40, 4], [4, 8, 8], rng)[0] for _ in range(4000)])
+    assert np.std(centres, axis=0) == pytest.approx([1, 1, 1], abs=0.05)
+    assert np.std(f.perturb_waypoints(np.zeros((4000, 3)), rng), axis=0) == pytest.approx([0.5] * 3, abs=0.03)
+    a = f.friction_factors(["o1", "o2"], np.random.default_rng(5))
+    assert a == f.friction_factors(["o1", "o2"], np.random.default_rng(5))
+    clean = Faults()
+    assert clean.friction_factors(["o1"], rng) == {"o1": 1.0} and clean.detected(rng)
+    c, s = clean.perturb_observation([1, 2, 3], [4, 5, 6], rng)
+    assert c.tolist() == [1, 2, 3] and s.tolist() == [4, 5, 6]

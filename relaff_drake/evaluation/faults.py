@@ -7,14 +7,18 @@ the model, so we see how success degrades and that the loop never crashes under 
     missed-detection=P       each object is left out of each perception snapshot with probability P
     action-noise=SIGMA       Gaussian perturbation of the hand's trajectory waypoints, cm (>= 0)
 
-The episode function receives a `Faults` and applies what it supports; it draws the random
-numbers from the episode's seed.
+The episode function receives a `Faults` and applies it with the methods below, which fix what
+each fault means; it passes a generator seeded from the episode's seed, so a faulty run is as
+reproducible as a clean one.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, fields
+
+import numpy as np
 
 from relaff_drake.errors import UserError
 
@@ -41,6 +45,31 @@ class Faults:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    # ---- applying the faults (the episode function calls these) ---------------------------------
+    def friction_factors(self, object_ids: Iterable[str], rng: np.random.Generator) -> dict[str, float]:
+        """A friction multiplier per object, uniform in [1 - R, 1 + R] (1 everywhere when R = 0)."""
+        r = self.friction_range
+        return {oid: float(rng.uniform(1 - r, 1 + r)) if r else 1.0 for oid in object_ids}
+
+    def detected(self, rng: np.random.Generator) -> bool:
+        """Whether one object shows in one perception snapshot (False with probability P)."""
+        return not (self.missed_detection and rng.random() < self.missed_detection)
+
+    def perturb_observation(self, centre_cm, size_cm, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """A perceived centre and size (cm) with independent N(0, SIGMA^2) noise on every coordinate."""
+        c, s = np.asarray(centre_cm, dtype=float), np.asarray(size_cm, dtype=float)
+        if not self.perception_noise_cm:
+            return c, s
+        return (c + rng.normal(0, self.perception_noise_cm, c.shape),
+                s + rng.normal(0, self.perception_noise_cm, s.shape))
+
+    def perturb_waypoints(self, points_cm, rng: np.random.Generator) -> np.ndarray:
+        """Hand waypoints (N, 2 or 3), cm, each moved by independent N(0, SIGMA^2) per coordinate."""
+        p = np.asarray(points_cm, dtype=float)
+        if not self.action_noise_cm:
+            return p
+        return p + rng.normal(0, self.action_noise_cm, p.shape)
 
     @classmethod
     def from_dict(cls, data: dict) -> "Faults":
