@@ -23,7 +23,7 @@ import numpy as np
 from perception.camera import PinholeCamera
 from relaff_drake.frames import table_to_world_point
 
-MAX_POINTS_PER_EYE = 90   # boundary points used per eye (evenly subsampled)
+MAX_POINTS_PER_EYE = 50   # boundary points used per eye (evenly subsampled)
 NEAR_OTHER_PX = 2         # a boundary pixel this close to another object is not free outline
 BORDER_PX = 1             # ... nor one this close to the image border
 INSIDE_PX = 0.5           # pixel centres on a region's boundary lie this far inside the outline
@@ -46,7 +46,8 @@ class BoxFit:
     y: float
     yaw_deg: float
     dims_cm: tuple[float, float, float]
-    rms_px: float             # robust size of the outline residuals
+    rms_px: float             # robust size of the outline residuals (median based)
+    cost_px: float            # root of the mean Huber cost per point: compares models
     cov_xy_cm2: np.ndarray    # 2x2 covariance of (x, y) from the fit's Jacobian
     n_points: int
 
@@ -215,7 +216,8 @@ def fit_box(eyes: list[EyeEvidence], dims_cm, x0: tuple[float, float, float], it
     except np.linalg.LinAlgError:
         cov = np.full((3, 3), np.inf)
     yaw = (p[2] + 90.0) % 180.0 - 90.0  # a box is the same turned by 180 degrees
-    return BoxFit(float(p[0]), float(p[1]), float(yaw), tuple(dims_cm), rms, cov[:2, :2], n)
+    return BoxFit(float(p[0]), float(p[1]), float(yaw), tuple(dims_cm), rms,
+                  float(np.sqrt(2.0 * cost / len(r))), cov[:2, :2], n)
 
 
 def silhouette_mask(camera: PinholeCamera, fit: BoxFit, shape, offset=(0, 0)) -> np.ndarray:

@@ -29,23 +29,24 @@ POOR_FIT_PX = 1.5           # robust outline residual above which no catalogue b
 MIN_SIGMA_CM = 0.25         # the fit's own covariance ignores model and pixel-grid errors
 
 
-def shape_from_size(size_cm: float | None) -> str | None:
-    """sprism, bprism or lbar from the paper's size: the nearest of the catalogue's sizes.
+def expected_size_cm(model_name: str) -> float:
+    """The paper's size a catalogue model should measure, seen from the front (cm).
 
-    The measured size is the 3D length of the region's major axis; for the prisms, seen from the
-    front, that axis runs from the bottom front edge to the top back edge (the diagonal of length y
-    and height z), for the bar along its length x. The class boundaries lie half-way between the
-    largest size of one shape and the smallest of the next.
+    The size is the 3D length of the region's major axis: for the prisms, seen from the front,
+    that axis runs from the bottom front edge to the top back edge (the diagonal of the box's y
+    length and its height z); for the bar it runs along its length x.
     """
+    sx, sy, sz = CATALOGUE[model_name].size_cm
+    return sx if CATALOGUE[model_name].shape == "lbar" else float(np.hypot(sy, sz))
+
+
+def shape_from_size(size_cm: float | None) -> str | None:
+    """sprism, bprism or lbar from the paper's size: the shape of the catalogue model whose
+    expected size (expected_size_cm) is nearest."""
     if size_cm is None:
         return None
-    best, dist = None, np.inf
-    for m in CATALOGUE.values():
-        sx, sy, sz = m.size_cm
-        expected = sx if m.shape == "lbar" else float(np.hypot(sy, sz))
-        if abs(size_cm - expected) < dist:
-            best, dist = m.shape, abs(size_cm - expected)
-    return best
+    best = min(CATALOGUE, key=lambda name: abs(size_cm - expected_size_cm(name)))
+    return CATALOGUE[best].shape
 
 
 @dataclass
@@ -242,7 +243,7 @@ class StereoPerceiver:
             fits += fits_of(set(SHAPES) - {shape_seen})
         if not fits:
             return None
-        return min(fits, key=lambda nf: nf[1].rms_px)
+        return min(fits, key=lambda nf: nf[1].cost_px)
 
 
 NEAR_PAD_PX = 4  # the crop around a region reaches this far, to see neighbours touching it
