@@ -80,8 +80,12 @@ def predict(model_path: str | Path, rows: list[ExplorationRow], n_samples: int, 
     used = [r for r in rows if r.observed(truth) is not None and r.observed(False) is not None]
     samples = {e: np.zeros((len(used), n_samples)) for e in EFFECTS}
     observed = {e: np.zeros(len(used)) for e in EFFECTS}
+    per_action: dict = {}
     for i, row in enumerate(used):
-        program = base.copy()
+        key = (row.action, row.arm, row.param)
+        if key not in per_action:
+            per_action[key] = _for_action(base, *key)
+        program = per_action[key].copy()
         scene = row_scene(row)
         program.add_scene(scene)
         eng = make_engine(program, engine)
@@ -96,6 +100,32 @@ def predict(model_path: str | Path, rows: list[ExplorationRow], n_samples: int, 
                 samples[f"displ{axis}_{who}"][i] = vals - start
                 observed[f"displ{axis}_{who}"][i] = obs[f"displ{axis}_{who}"]
     return Predictions(used, samples, observed)
+
+
+def _other_action(clause, kind: str, arm: str, param: float) -> bool:
+    """The clause's body requires ``action(...)`` of another kind, arm or parameter."""
+    from relaff_drake.dc.terms import Atom, Num, Struct
+
+    for lit in clause.body:
+        if isinstance(lit, Struct) and lit.functor == "action" and len(lit.args) == 1:
+            a = lit.args[0]
+            if not isinstance(a, Struct):
+                continue
+            if a.functor != kind or len(a.args) != 3:
+                return True
+            if isinstance(a.args[1], Atom) and a.args[1].name != arm:
+                return True
+            if isinstance(a.args[2], Num) and float(a.args[2].value) != float(param):
+                return True
+    return False
+
+
+def _for_action(program, kind: str, arm: str, param: float):
+    """The program without the clauses whose bodies cannot hold under this action (exact: the only
+    action fact is this one), so an engine proves a tenth of the bodies."""
+    out = program.copy()
+    out.clauses = [c for c in out.clauses if not _other_action(c, kind, arm, param)]
+    return out
 
 
 def _p(param: float) -> str:

@@ -1,0 +1,85 @@
+"""The written program runs in the DC engine: its samples match the fitted Gaussians; validation."""
+
+import json
+
+import numpy as np
+import pytest
+
+from relaff_drake.cli import main
+from relaff_drake.learning.dcwriter import write_program
+from relaff_drake.learning.model import learn
+from relaff_drake.learning.schema import write_rows
+from relaff_drake.learning.synthetic import TAP10, synthetic_rows
+from relaff_drake.learning.validation import by_action, predict
+
+
+@pytest.fixture(scope="module")
+def learned(tmp_path_factory):
+    d = tmp_path_factory.mktemp("val")
+    rows = synthetic_rows(TAP10, 600, seed=11, perception_sd=0.3)
+    model = learn(rows)
+    write_program(model, d / "m.dc", "test")
+    return d, model
+
+
+def test_samples_of_the_written_program_match_the_fitted_gaussians(learned):
+    d, model = learned
+    am = model.actions[("tap", 10.0, "right")]
+    # A secondary well inside the region, and one far away.
+    rows = synthetic_rows(TAP10, 200, seed=12)
+    inside = next(r for r in rows if 6 < r.distX < 12 and abs(r.distY) < 4)
+    outside = next(r for r in rows if abs(r.distY) > 12.5)
+    pred = predict(d / "m.dc", [inside, outside], n_samples=250, seed=0, engine="reference")
+    n = 250
+    fx, fy = am.main["sprism"]
+    for name, fit in (("displX_main", fx), ("displY_main", fy)):
+        s = pred.samples[name][0]
+        sd = np.sqrt(fit.dist.variance)
+        assert s.mean() == pytest.approx(fit.dist.intercept, abs=4 * sd / np.sqrt(n))
+        assert s.var() == pytest.approx(fit.dist.variance, rel=0.25)
+    sec = am.pairs[("sprism", "sprism")].displX.dist
+    mu = sec.mean(np.array([[inside.distX, inside.distY]]))[0]
+    s = pred.samples["displX_sec"][0]
+    assert s.mean() == pytest.approx(mu, abs=4 * np.sqrt(sec.variance / n))
+    assert s.var() == pytest.approx(sec.variance, rel=0.25)
+    # Outside approx_ok no clause defines its displacement: the frame rule keeps it in place.
+    assert np.all(pred.samples["displX_sec"][1] == 0) and np.all(pred.samples["displY_sec"][1] == 0)
+
+
+def test_left_arm_rollout_mirrors_the_right(learned):
+    d, _ = learned
+    right = synthetic_rows(TAP10, 40, seed=13)
+    r = next(r for r in right if 6 < r.distX < 12 and abs(r.distY) < 4)
+    from dataclasses import replace
+    left = replace(r, arm="left", distX=-r.distX, distX_true=-r.distX_true)
+    pred = predict(d / "m.dc", [r, left], n_samples=200, seed=1, engine="reference")
+    for name in ("displX_main", "displX_sec"):
+        assert pred.samples[name][1].mean() == pytest.approx(-pred.samples[name][0].mean(), abs=0.25)
+    assert pred.samples["displY_sec"][1].mean() == pytest.approx(pred.samples["displY_sec"][0].mean(), abs=0.2)
+
+
+def test_validate_command_reports_metrics_and_plots(learned, tmp_path, capsys):
+    d, _ = learned
+    held = tmp_path / "held.csv"
+    write_rows(held, synthetic_rows(TAP10, 10, seed=14, perception_sd=0.3))
+    assert main(["validate", str(d / "m.dc"), str(held), "--samples", "40", "--engine", "reference",
+                 "--json", "--png", str(tmp_path / "png")]) == 0
+    out = capsys.readouterr().out
+    metrics = json.loads(out[:out.rindex("}") + 1])["metrics"]["all"]
+    assert metrics["n"] == 10
+    assert metrics["main_rmse"] < 1.5 and metrics["region_accuracy"] >= 0.8
+    assert (tmp_path / "png" / "validate_tap_10_right.png").stat().st_size > 1000
+
+
+def test_metrics_flag_a_wrong_model(learned, tmp_path):
+    # A model learned from other data (displacements doubled) must score worse on the same rows.
+    d, _ = learned
+    from dataclasses import replace
+    rows = synthetic_rows(TAP10, 600, seed=15, perception_sd=0.3)
+    wrong = [replace(r, displX_main=2 * r.displX_main) for r in rows]
+    write_program(learn(wrong), tmp_path / "wrong.dc", "test")
+    held = synthetic_rows(TAP10, 6, seed=16, perception_sd=0.3)
+    good = by_action(predict(d / "m.dc", held, 40, 0, engine="reference"), 1.5)["all"]
+    bad = by_action(predict(tmp_path / "wrong.dc", held, 40, 0, engine="reference"), 1.5)["all"]
+    assert good["main_rmse"] < 1.5 < 5 < bad["main_rmse"]
+    assert good["main_coverage95"] > bad["main_coverage95"]
