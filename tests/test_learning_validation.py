@@ -22,15 +22,16 @@ def learned(tmp_path_factory):
     return d, model
 
 
-def test_samples_of_the_written_program_match_the_fitted_gaussians(learned):
+@pytest.mark.parametrize("engine", ["reference", "vectorized"])
+def test_samples_of_the_written_program_match_the_fitted_gaussians(learned, engine):
     d, model = learned
     am = model.actions[("tap", 10.0, "right")]
     # A secondary well inside the region, and one far away.
     rows = synthetic_rows(TAP10, 200, seed=12)
     inside = next(r for r in rows if 6 < r.distX < 12 and abs(r.distY) < 4)
     outside = next(r for r in rows if abs(r.distY) > 12.5)
-    pred = predict(d / "m.dc", [inside, outside], n_samples=250, seed=0, engine="reference")
-    n = 250
+    n = 250 if engine == "reference" else 4000
+    pred = predict(d / "m.dc", [inside, outside], n_samples=n, seed=0, engine=engine)
     fx, fy = am.main["sprism"]
     for name, fit in (("displX_main", fx), ("displY_main", fy)):
         s = pred.samples[name][0]
@@ -52,17 +53,17 @@ def test_left_arm_rollout_mirrors_the_right(learned):
     r = next(r for r in right if 6 < r.distX < 12 and abs(r.distY) < 4)
     from dataclasses import replace
     left = replace(r, arm="left", distX=-r.distX, distX_true=-r.distX_true)
-    pred = predict(d / "m.dc", [r, left], n_samples=200, seed=1, engine="reference")
+    pred = predict(d / "m.dc", [r, left], n_samples=2000, seed=1)
     for name in ("displX_main", "displX_sec"):
-        assert pred.samples[name][1].mean() == pytest.approx(-pred.samples[name][0].mean(), abs=0.25)
-    assert pred.samples["displY_sec"][1].mean() == pytest.approx(pred.samples["displY_sec"][0].mean(), abs=0.2)
+        assert pred.samples[name][1].mean() == pytest.approx(-pred.samples[name][0].mean(), abs=0.1)
+    assert pred.samples["displY_sec"][1].mean() == pytest.approx(pred.samples["displY_sec"][0].mean(), abs=0.1)
 
 
 def test_validate_command_reports_metrics_and_plots(learned, tmp_path, capsys):
     d, _ = learned
     held = tmp_path / "held.csv"
     write_rows(held, synthetic_rows(TAP10, 10, seed=14, perception_sd=0.3))
-    assert main(["validate", str(d / "m.dc"), str(held), "--samples", "40", "--engine", "reference",
+    assert main(["validate", str(d / "m.dc"), str(held), "--samples", "500",
                  "--json", "--png", str(tmp_path / "png")]) == 0
     out = capsys.readouterr().out
     metrics = json.loads(out[:out.rindex("}") + 1])["metrics"]["all"]
@@ -79,7 +80,7 @@ def test_metrics_flag_a_wrong_model(learned, tmp_path):
     wrong = [replace(r, displX_main=2 * r.displX_main) for r in rows]
     write_program(learn(wrong), tmp_path / "wrong.dc", "test")
     held = synthetic_rows(TAP10, 6, seed=16, perception_sd=0.3)
-    good = by_action(predict(d / "m.dc", held, 40, 0, engine="reference"), 1.5)["all"]
-    bad = by_action(predict(tmp_path / "wrong.dc", held, 40, 0, engine="reference"), 1.5)["all"]
+    good = by_action(predict(d / "m.dc", held, 500, 0), 1.5)["all"]
+    bad = by_action(predict(tmp_path / "wrong.dc", held, 500, 0), 1.5)["all"]
     assert good["main_rmse"] < 1.5 < 5 < bad["main_rmse"]
     assert good["main_coverage95"] > bad["main_coverage95"]

@@ -45,19 +45,22 @@ def row_scene(row: ExplorationRow) -> Scene:
     return Scene((main, sec), source=f"episode {row.episode}")
 
 
-def make_engine(program, engine: str):
-    """A DC engine on ``program``: "vectorized", "reference", or "auto" (vectorized if it can run it)."""
-    from relaff_drake.dc.reference import ReferenceEngine
+def make_engine(program, engine: str, action: str):
+    """A DC engine on ``program`` able to step ``action``: "vectorized", "reference", or "auto"
+    (vectorized, or the reference sampler with a warning for a program it cannot vectorise)."""
+    import sys
+
+    from relaff_drake.dc import ReferenceEngine, VectorEngine, VectorizeError
 
     if engine == "reference":
         return ReferenceEngine(program)
     try:
-        from relaff_drake.dc.vectorized import VectorizedEngine
-    except ImportError:
+        return VectorEngine(program, actions=[action])
+    except VectorizeError as e:
         if engine == "vectorized":
             raise
+        print(f"warning: {e}; using the reference engine", file=sys.stderr)
         return ReferenceEngine(program)
-    return VectorizedEngine(program)
 
 
 def predict(model_path: str | Path, rows: list[ExplorationRow], n_samples: int, seed: int,
@@ -88,8 +91,9 @@ def predict(model_path: str | Path, rows: list[ExplorationRow], n_samples: int, 
         program = per_action[key].copy()
         scene = row_scene(row)
         program.add_scene(scene)
-        eng = make_engine(program, engine)
-        parts = eng.step(eng.prior(n_samples, rng), f"{row.action}({row.main_id},{row.arm},{_p(row.param)})", rng)
+        action = f"{row.action}({row.main_id},{row.arm},{_p(row.param)})"
+        eng = make_engine(program, engine, action)
+        parts = eng.step(eng.prior(n_samples, rng), action, rng)
         obs = row.observed(truth)
         for who, o in (("main", scene.objects[0]), ("sec", scene.objects[1])):
             for axis, start in (("X", o.x), ("Y", o.y)):
