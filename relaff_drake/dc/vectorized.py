@@ -469,7 +469,7 @@ class Compiler:
     def registered(self, term, b, where):
         pred = self.eng.registry.get(functor_key(term))
         out = []
-        for s, m in self.split(term, b, where):
+        for s, m in self.split(term, b, where, only_sym=True):
             vals = []
             for i, a in enumerate(term.args):
                 a = _resolve(a, s)
@@ -498,7 +498,7 @@ class Compiler:
                 out.append((s, nm))
         return out
 
-    def split(self, term, b, where):
+    def split(self, term, b, where, only_sym=False):
         """Branches in which every variable of ``term`` bound to a register is replaced by each value
         of that register's finite support."""
         branches = [b]
@@ -506,7 +506,7 @@ class Compiler:
             nxt = []
             for s, m in branches:
                 x = _walk(v, s)
-                if not isinstance(x, Reg):
+                if not isinstance(x, Reg) or (only_sym and x.kind == "num"):
                     nxt.append((s, m))
                     continue
                 if x.support is None:
@@ -1034,6 +1034,10 @@ class VectorEngine:
         if plan is not None and plan.version == self._version:
             return plan
         cp = Compiler(self, "eval", time0=time0, ev_keys=evk)
+        for layer, g in sorted(evk, key=str):  # evidence weights every particle, whatever the query reads
+            d, _v = cp.variable(layer, g, "evidence")
+            if d is False:
+                cp.logw.append(-np.inf)
         result = build(cp)
         plan = Plan(cp.ops, cp.nreg, result=result, logw=cp.logw, version=self._version)
         self._plans[key] = plan

@@ -1,0 +1,135 @@
+"""The two engines agree in distribution on many small programs (statistical tests), and evidence
+by likelihood weighting matches closed-form posteriors."""
+
+import numpy as np
+import pytest
+
+from relaff_drake.dc import (DCError, PredicateRegistry, Program, ReferenceEngine, VectorEngine, VectorizeError,
+                             expectation, probability)
+
+# (program, query, evidence, actions)
+CASES = [
+    ("a ~ finite([0.3:red, 0.5:green, 0.2:blue]).", "a ~= green", None, ()),
+    ("a ~ uniform([1, 2, 3, 4]). b ~ val(X) := a ~= A, X is A * 2.", "b ~= B, B > 4", None, ()),
+    ("c ~ bool(0.3). d ~ gaussian(1, 1) := c ~= true. d ~ gaussian(-1, 4) := c ~= false.",
+     "d ~= D, D > 0", None, ()),
+    ("x ~ contUniform(0, 10). big := x ~= X, X > 7.", "\\+ big", None, ()),
+    ("n ~ poisson(2.5).", "n ~= N, N >= 3", None, ()),
+    ("b ~ beta(2, 5). g ~ gamma(2, 1.5).", "b ~= B, g ~= G, B * G > 0.5", None, ()),
+    ("obj(a). obj(b). obj(c). w(O) ~ gaussian(0, 1) := obj(O). pos(O) := w(O) ~= W, W > 0.",
+     "pos(a), pos(b), \\+ pos(c)", None, ()),
+    ("k ~ finite([0.5:1, 0.5:2]). m(1) ~ gaussian(0, 1). m(2) ~ gaussian(5, 1). y ~ val(V) := k ~= K, m(K) ~= V.",
+     "y ~= Y, Y > 2", None, ()),
+    # between/member/length on static facts inside random clauses
+    ("item(I) := between(1, 4, I). s(I) ~ bool(0.5) := item(I), member(I, [2, 3]). l2 := length([a, b], 2).",
+     "s(2) ~= true, s(3) ~= true, l2", None, ()),
+    # evidence on a discrete variable (weighting)
+    ("rain ~ bool(0.2). wet ~ bool(0.9) := rain ~= true. wet ~ bool(0.1) := rain ~= false.",
+     "rain ~= true", ["wet ~= true"], ()),
+    # a DDC: random walk with a frame rule under an action
+    ("p:0 ~ gaussian(0, 1). p:t+1 ~ gaussian(P, 0.5) := p:t ~= P, action(move). "
+     "p:t+1 ~ val(P) := p:t ~= P, \\+ action(move).",
+     "p:t ~= P, P > 1", None, ("move", "stay", "move")),
+    # same-time variables, negation and action-dependent clauses across objects
+    ("o(a). o(b). x(O):0 ~ gaussian(0, 1) := o(O). kick(O):t ~ gaussian(2, 1) := action(kick(O)). "
+     "x(O):t+1 ~ val(Y) := x(O):t ~= X, kick(O):t ~= K, Y is X + K. "
+     "x(O):t+1 ~ val(X) := x(O):t ~= X, \\+ kick(O):t ~= _. ahead:t := x(a):t ~= A, x(b):t ~= B, A > B.",
+     "ahead:t", None, ("kick(a)", "kick(b)", "kick(a)")),
+    # deterministic state facts carried by the transition
+    ("flag:0 ~ bool(0.5). moved:t+1 := action(go). seen:t+1 := flag:t ~= true. "
+     "flag:t+1 ~ val(F) := flag:t ~= F.", "moved:t, \\+ seen:t", None, ("go",)),
+]
+
+
+@pytest.mark.parametrize("text,query,evidence,actions", CASES, ids=[f"case{i}" for i in range(len(CASES))])
+def test_engines_agree(text, query, evidence, actions):
+    p = Program.from_text(text)
+    nv, nr = 40_000, 1200
+    pv = probability(VectorEngine(p), query, evidence, n=nv, seed=11, actions=actions)
+    pr = probability(ReferenceEngine(p), query, evidence, n=nr, seed=12, actions=actions)
+    sd = np.sqrt(max(pv * (1 - pv), 0.01) * (1 / nv + 1 / nr))
+    assert abs(pv - pr) < 4.5 * sd, (pv, pr)
+
+
+def test_likelihood_weighting_matches_gaussian_posterior():
+    # x ~ N(0, 4), y ~ N(x, 1), y = 2 observed: x | y ~ N(1.6, 0.8)
+    p = Program.from_text("x ~ gaussian(0, 4). y ~ gaussian(X, 1) := x ~= X.")
+    ev = ["y ~= 2"]
+    assert expectation(VectorEngine(p), "x", ev, n=200_000, seed=1) == pytest.approx(1.6, abs=0.02)
+    assert expectation(ReferenceEngine(p), "x", ev, n=3000, seed=2) == pytest.approx(1.6, abs=0.1)
+    # P(x > 1.6 | y) = 0.5
+    assert probability(VectorEngine(p), "x ~= X, X > 1.6", ev, n=200_000, seed=3) == pytest.approx(0.5, abs=0.01)
+
+
+def test_evidence_on_a_ddc_state_after_actions():
+    # p:0 ~ N(0, 1), p:1 = p:0 + N(0, 1); observe p:1 = 2 -> E[p:1] = 2 and defined
+    p = Program.from_text("p:0 ~ gaussian(0, 1). p:t+1 ~ gaussian(P, 1) := p:t ~= P, action(go).")
+    for eng, n in ((VectorEngine(p), 20_000), (ReferenceEngine(p), 500)):
+        assert expectation(eng, "p:t", ["p:t ~= 2"], n=n, seed=0, actions=["go"]) == pytest.approx(2.0)
+
+
+def test_same_time_evidence_for_the_filter():
+    # an observation z:t ~ N(x:t, 1) of the state weights the particles: E[x | z = 1] with x ~ N(0, 1) is 0.5
+    p = Program.from_text("x:0 ~ gaussian(0, 1). z:t ~ gaussian(X, 1) := x:t ~= X.")
+    eng = VectorEngine(p)
+    rng = np.random.default_rng(0)
+    ps = eng.prior(100_000, rng)
+    _ok, lw = eng.holds(ps, "true", rng, evidence={"z:t": 1.0})
+    x, _ = eng.get(ps, "x:t")
+    w = np.exp(lw - lw.max())
+    assert np.sum(w * x) / w.sum() == pytest.approx(0.5, abs=0.02)
+
+
+def test_registered_vectorised_predicate():
+    reg = PredicateRegistry()
+    calls = []
+
+    def reachable(arm, kind, x, y):
+        calls.append(np.shape(x))
+        return (np.asarray(x) > 0) if arm == "right" else (np.asarray(x) <= 0)
+
+    reg.register("reachable", 4, reachable)
+    p = Program.from_text("o(a). x(a):0 ~ gaussian(0, 1). ok(A):t := o(O), x(O):t ~= X, member(A, [left, right]), "
+                          "reachable(A, tap, X, 0).")
+    eng = VectorEngine(p, registry=reg)
+    rng = np.random.default_rng(0)
+    ps = eng.prior(10_000, rng)
+    names, m = eng.applicable(ps, "ok(A):t", rng)
+    assert names == ["left", "right"] and (m.sum(axis=1) == 1).all()
+    assert abs(m[:, 1].mean() - 0.5) < 0.03 and (10_000,) in calls
+    ref = ReferenceEngine(p, registry=reg)
+    assert abs(probability(ref, "ok(right):t", n=600, seed=1) - 0.5) < 0.08
+
+
+def test_conflicting_clauses_are_an_error_naming_both_lines():
+    p = Program.from_text("x ~ gaussian(0, 1).\ny ~ val(1) := x ~= X, X > -1.\ny ~ val(2) := x ~= X, X < 1.\n", "c.dc")
+    for eng in (VectorEngine(p), ReferenceEngine(p)):
+        with pytest.raises(DCError, match=r"c\.dc:3: y is defined by two clauses in one world: c\.dc:2 and c\.dc:3"):
+            probability(eng, "y ~= _", n=200, seed=0)
+
+
+def test_vectorised_refuses_what_it_cannot_do_and_reference_runs_it():
+    progs = [
+        ("o(a). o(b). v(O) ~ gaussian(0, 1) := o(O). "
+         "all(L) := findall(O, (v(O) ~= X, X > 0), L). n(N) := all(L), length(L, N).", "n(2)"),
+        ("m ~ gaussian([0, 0], [1, 0, 0, 1]).", "m ~= _"),
+    ]
+    for text, q in progs:
+        p = Program.from_text(text)
+        with pytest.raises(VectorizeError):
+            probability(VectorEngine(p), q, n=100, seed=0)
+        assert 0.0 <= probability(ReferenceEngine(p), q, n=200, seed=0) <= 1.0
+
+
+def test_bad_distributions():
+    bad = {
+        "x ~ gaussian(0, -1).": "variance must be >= 0",
+        "x ~ finite([0.5:a, 0.4:b]).": "sum to 0.9, not 1",
+        "x ~ contUniform(3, 1).": "needs A < B",
+        "y ~ gaussian(0, 1). x ~ gaussian(0, V) := y ~= V.": "variance must be >= 0",
+    }
+    for text, msg in bad.items():
+        p = Program.from_text(text, "d.dc")
+        for make in (VectorEngine, ReferenceEngine):
+            with pytest.raises(DCError, match=msg):
+                probability(make(p), "x ~= _", n=500, seed=0)
