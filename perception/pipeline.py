@@ -26,6 +26,7 @@ from relaff_drake.frames import world_to_table_point
 OCCLUDED_FRACTION = 0.03    # share of the fitted silhouette covered by other objects
 MERGED_AREA_RATIO = 1.35    # region area / fitted silhouette area above which it may hold two
 POOR_FIT_PX = 1.5           # robust outline residual above which no catalogue box explains it
+GOOD_FIT_PX = 0.75          # ... below which a fit needs no second start
 MIN_SIGMA_CM = 0.25         # the fit's own covariance ignores model and pixel-grid errors
 
 
@@ -163,7 +164,10 @@ class StereoPerceiver:
             if reg.touches_border():
                 flags.append(obs.FLAG_BORDER)
         if not eyes:
-            return obs.ObservedObject.missing(oid)
+            missing = obs.ObservedObject.missing(oid)
+            if merged:  # a same-coloured neighbour's region may hold this object
+                missing = obs.ObservedObject(oid, None, None, None, flags=(obs.FLAG_MISSING, obs.FLAG_MERGED))
+            return missing
         if len(eyes) == 1:
             flags.append(obs.FLAG_ONE_EYE)
         if merged:
@@ -230,12 +234,21 @@ class StereoPerceiver:
         def fits_of(shapes):
             out = []
             for name, m in CATALOGUE.items():
-                if m.shape in shapes:
-                    same = [f for n, f in out if CATALOGUE[n].shape == m.shape]
-                    x0 = (same[0].x, same[0].y, same[0].yaw_deg) if same else (xy0[0], xy0[1], 0.0)
-                    f = fit_box(evidence, m.size_cm, x0)
-                    if f is not None:
-                        out.append((name, f))
+                if m.shape not in shapes:
+                    continue
+                same = [f for n, f in out if CATALOGUE[n].shape == m.shape]
+                if same:
+                    f = fit_box(evidence, m.size_cm, (same[0].x, same[0].y, same[0].yaw_deg))
+                else:
+                    # From yaw 0 the fit converges for |yaw| up to ~45 degrees; a box turned
+                    # further is found from a quarter turn.
+                    f = fit_box(evidence, m.size_cm, (xy0[0], xy0[1], 0.0))
+                    if f is None or f.rms_px > GOOD_FIT_PX:
+                        g = fit_box(evidence, m.size_cm, (xy0[0], xy0[1], 90.0))
+                        if g is not None and (f is None or g.cost_px < f.cost_px):
+                            f = g
+                if f is not None:
+                    out.append((name, f))
             return out
 
         fits = fits_of({shape_seen}) if shape_seen else []
