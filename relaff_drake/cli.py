@@ -20,6 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "scenes": ("relaff_drake.commands.scenes", "write a scene list of starting configurations for the evaluation"),
     "eval": ("relaff_drake.commands.eval", "run the closed loop on a scene list: results.json, Table 8, Figure 13"),
     "report": ("relaff_drake.commands.report", "docs/results.md from result folders of `relaff eval`"),
+    "recognize-eval": ("relaff_drake.commands.recognize_eval", "action recognition accuracy in multi-object settings (Tables 5-6)"),
     "explore": ("relaff_drake.commands.explore", "behavioural exploration: random actions on object pairs, one CSV row each"),
     "learn": ("relaff_drake.commands.learn", "fit the affordance model from exploration data, write a DC program"),
     "perceive": ("relaff_drake.commands.perceive", "render both eyes, run stereo perception, print each object seen next to the truth"),
