@@ -1,0 +1,251 @@
+"""The station: MultibodyPlant + SceneGraph with the robot, the table and a scene's objects, the arm
+controllers, optional cameras and Meshcat, as one named Diagram.
+
+    station = MakeStation(StationScenario(scene))
+
+Exported ports (``<instance>.<signal>``):
+    inputs   robot.desired_state   [q_d, v_d] of the 14 arm joints (actuator order = ArmIK's q order)
+    outputs  robot.state           [q, v] of the robot's joints
+             robot.hand_force      |net contact force| on the [left, right] hand (N)
+             plant.state, plant.body_poses, plant.contact_results, scene_graph.query_object
+             plus whatever diagrams/cameras.py returns when ``scenario.cameras`` is true.
+
+The arms are tracked by the plant's own PD actuators (gains in the robot SDF) with gravity
+compensation from ``InverseDynamics`` on a robot-only plant added on the actuation port. Contact:
+hydroelastic with compliant boxes at a 5 ms step (field-notes.md); the friction is in the SDFs.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from models import robot as R
+from models.objects import object_sdf_text
+from relaff_drake.catalogue import TABLE_THICKNESS_CM
+from relaff_drake.errors import UserError
+from relaff_drake.frames import (table_to_world_point, world_to_table_xy, yaw_table_to_world,
+                                 yaw_world_to_table)
+from relaff_drake.scene import Scene
+
+TABLE_URL = f"package://{R.PACKAGE_NAME}/table/table.sdf"
+RESERVED_INSTANCE_NAMES = {"robot", "table", "world", "plant", "scene_graph", "WorldModelInstance",
+                           "DefaultModelInstance"}
+
+
+@dataclass(frozen=True)
+class StationScenario:
+    """Everything MakeStation needs.
+
+    Attributes:
+        scene: the objects and their initial poses (table frame, cm).
+        time_step: the discrete plant's step (s).
+        contact_model: MultibodyPlantConfig.contact_model.
+        contact_approximation: "lagged" or "sap" (SAP needs the short relaxation times in the SDFs).
+        seed: for anything random downstream (IK restarts of the executor).
+        cameras: add the two eye cameras (diagrams/cameras.py) and export their ports.
+    """
+
+    scene: Scene
+    time_step: float = 0.005
+    contact_model: str = "hydroelastic_with_fallback"
+    contact_approximation: str = "lagged"
+    seed: int = 0
+    cameras: bool = False
+
+
+def package_map_add(parser) -> None:
+    """Make package://relaff_models/... resolve to models/ in this parser's PackageMap."""
+    if not parser.package_map().Contains(R.PACKAGE_NAME):
+        parser.package_map().Add(R.PACKAGE_NAME, str(R.MODELS_DIR))
+
+
+@functools.lru_cache(maxsize=1)
+def home_positions() -> tuple[float, ...]:
+    """The robot's home joint angles (IK, cached per process)."""
+    from planning.motor_skills import ArmIK
+
+    return tuple(ArmIK().q_home)
+
+
+@functools.lru_cache(maxsize=1)
+def robot_only_plant():
+    """A finalized continuous MultibodyPlant of the robot alone, shared per process.
+
+    InverseDynamics keeps a pointer to its plant, so the plant must outlive every station: a
+    process-wide instance does.
+    """
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    plant = MultibodyPlant(0.0)
+    parser = Parser(plant)
+    package_map_add(parser)
+    parser.AddModels(url=R.ROBOT_URL)
+    plant.Finalize()
+    return plant
+
+
+def add_robot_table_objects(plant, scene: Scene):
+    """Parse the robot, the table and the scene's objects into ``plant`` (not finalized).
+
+    Returns:
+        (robot instance, table instance, {object id: model instance}).
+    """
+    from pydrake.math import RigidTransform, RollPitchYaw
+    from pydrake.multibody.parsing import Parser
+
+    parser = Parser(plant)
+    package_map_add(parser)
+    (robot,) = parser.AddModels(url=R.ROBOT_URL)
+    (table,) = parser.AddModels(url=TABLE_URL)
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("top", table),
+                     RigidTransform([0.0, 0.40, -TABLE_THICKNESS_CM / 200.0]))
+    objects = {}
+    for o in scene.objects:
+        if o.id in RESERVED_INSTANCE_NAMES:
+            raise UserError(f"{scene.source}: object {o.id!r}: that id is reserved for the station's own models")
+        (inst,) = parser.AddModelsFromString(object_sdf_text(o.model, o.id, o.color), "sdf")
+        X_WB = RigidTransform(RollPitchYaw(0, 0, yaw_table_to_world(o.yaw_deg)),
+                              table_to_world_point(o.x, o.y, o.size_cm[2] / 2.0))
+        plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("body", inst), X_WB)
+        objects[o.id] = inst
+    return robot, table, objects
+
+
+def object_poses_cm(plant, plant_context, ids=None) -> dict[str, tuple[float, float, float]]:
+    """True table-frame poses {id: (x_cm, y_cm, yaw_deg)} of the objects read from a plant context.
+
+    Args:
+        plant: the station's plant.
+        plant_context: its context (e.g. ``plant.GetMyContextFromRoot(root_context)``).
+        ids: object ids (model-instance names); None = every free body's model instance.
+    """
+    if ids is None:
+        ids = [plant.GetModelInstanceName(plant.get_body(b).model_instance())
+               for b in plant.GetFloatingBaseBodies()]
+    out = {}
+    for oid in ids:
+        body = plant.GetBodyByName("body", plant.GetModelInstanceByName(oid))
+        X = plant.EvalBodyPoseInWorld(plant_context, body)
+        x, y = world_to_table_xy(*X.translation()[:2])
+        # Yaw of the body's x axis about world Z (boxes stay upright; a toppled box still gets a yaw).
+        Rm = X.rotation().matrix()
+        yaw = yaw_world_to_table(float(np.arctan2(Rm[1, 0], Rm[0, 0])))
+        out[oid] = (float(x), float(y), float(yaw))
+    return out
+
+
+def object_heights_cm(plant, plant_context, ids) -> dict[str, float]:
+    """Height of each object's centre above the table (cm): tells a toppled or sunk box."""
+    out = {}
+    for oid in ids:
+        body = plant.GetBodyByName("body", plant.GetModelInstanceByName(oid))
+        out[oid] = float(plant.EvalBodyPoseInWorld(plant_context, body).translation()[2] * 100.0)
+    return out
+
+
+def _make_hand_force_system(plant, robot):
+    from pydrake.common.value import Value
+    from pydrake.multibody.plant import ContactResults
+    from pydrake.systems.framework import LeafSystem
+
+    hand_geoms = {arm: set(plant.GetCollisionGeometriesForBody(plant.GetBodyByName(R.hand_body(arm), robot)))
+                  for arm in ("left", "right")}
+    hand_bodies = {arm: plant.GetBodyByName(R.hand_body(arm), robot).index() for arm in ("left", "right")}
+
+    class HandContactForce(LeafSystem):
+        """|net contact force| on each hand (N), from the plant's contact results: [left, right]."""
+
+        def __init__(self):
+            super().__init__()
+            self._contacts = self.DeclareAbstractInputPort("contact_results", Value(ContactResults()))
+            self.DeclareVectorOutputPort("hand_force", 2, self._calc)
+
+        def _calc(self, context, output):
+            results = self._contacts.Eval(context)
+            f = {"left": np.zeros(3), "right": np.zeros(3)}
+            for i in range(results.num_hydroelastic_contacts()):
+                info = results.hydroelastic_contact_info(i)
+                s = info.contact_surface()
+                F = info.F_Ac_W().translational()
+                for arm in f:
+                    if s.id_M() in hand_geoms[arm]:
+                        f[arm] += F
+                    elif s.id_N() in hand_geoms[arm]:
+                        f[arm] -= F
+            for i in range(results.num_point_pair_contacts()):
+                info = results.point_pair_contact_info(i)
+                for arm in f:
+                    if info.bodyB_index() == hand_bodies[arm]:
+                        f[arm] += info.contact_force()
+                    elif info.bodyA_index() == hand_bodies[arm]:
+                        f[arm] -= info.contact_force()
+            output.SetFromVector([np.linalg.norm(f["left"]), np.linalg.norm(f["right"])])
+
+    return HandContactForce()
+
+
+def MakeStation(scenario: StationScenario, meshcat=None):
+    """Build the station Diagram (named "station") for ``scenario``; see the module docstring.
+
+    Args:
+        scenario: scene, time step, contact settings, seed, cameras on/off.
+        meshcat: a pydrake.geometry.Meshcat to draw into, or None.
+    Returns:
+        The built Diagram. ``diagram.GetSubsystemByName("plant")`` is the MultibodyPlant; the
+        robot's model instance is called "robot", each object's is its scene id.
+    """
+    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+    from pydrake.systems.controllers import InverseDynamics
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import MatrixGain
+
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(
+        MultibodyPlantConfig(time_step=scenario.time_step, contact_model=scenario.contact_model,
+                             discrete_contact_approximation=scenario.contact_approximation),
+        builder)
+    robot, _, _ = add_robot_table_objects(plant, scenario.scene)
+    plant.Finalize()
+    plant.SetDefaultPositions(robot, np.array(home_positions()))
+
+    # Gravity compensation on a robot-only plant (the robot is welded, so its gravity terms depend
+    # on its own joints alone), mapped from generalized forces to actuators.
+    control_plant = robot_only_plant()
+    gravity = builder.AddNamedSystem(
+        "gravity_compensation",
+        InverseDynamics(control_plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
+    to_actuation = builder.AddNamedSystem(
+        "gravity_to_actuation", MatrixGain(control_plant.MakeActuationMatrix().T))
+    builder.Connect(plant.get_state_output_port(robot), gravity.get_input_port_estimated_state())
+    builder.Connect(gravity.get_output_port_generalized_force(), to_actuation.get_input_port())
+    builder.Connect(to_actuation.get_output_port(), plant.get_actuation_input_port(robot))
+
+    hand_force = builder.AddNamedSystem("hand_force", _make_hand_force_system(plant, robot))
+    builder.Connect(plant.get_contact_results_output_port(), hand_force.get_input_port())
+
+    builder.ExportInput(plant.get_desired_state_input_port(robot), "robot.desired_state")
+    builder.ExportOutput(plant.get_state_output_port(robot), "robot.state")
+    builder.ExportOutput(hand_force.get_output_port(), "robot.hand_force")
+    builder.ExportOutput(plant.get_state_output_port(), "plant.state")
+    builder.ExportOutput(plant.get_body_poses_output_port(), "plant.body_poses")
+    builder.ExportOutput(plant.get_contact_results_output_port(), "plant.contact_results")
+    builder.ExportOutput(scene_graph.get_query_output_port(), "scene_graph.query_object")
+
+    if scenario.cameras:
+        from diagrams.cameras import add_stereo_cameras
+
+        for name, port in add_stereo_cameras(builder, plant, scene_graph).items():
+            builder.ExportOutput(port, name)
+
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
+
+        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
+                                       MeshcatVisualizerParams(role=Role.kIllustration))
+    diagram = builder.Build()
+    diagram.set_name("station")
+    return diagram
