@@ -47,6 +47,12 @@ def run(args) -> int:
         records.append(trial(i, scene, args.model, world=args.world, samples=args.samples, sigma_cm=args.sigma,
                              perception_noise_cm=args.perception_noise, seed=args.seed, execute=execute))
     summary = summarize_recognition(records)
+    errors = [r["error"] for r in records if r.get("error")]
+    if not summary["recognised"]:
+        raise UserError(f"no setting could be evaluated; the first reason: {errors[0]}")
+    if errors:
+        print(f"relaff recognize-eval: {len(errors)} of {len(records)} settings skipped; the first: {errors[0]}",
+              file=sys.stderr)
     table = recognition_table(summary)
     print(table)
     if args.out:
@@ -59,7 +65,7 @@ def run(args) -> int:
             {"command": command, "machine": machine_info(), "summary": summary, "trials": records}, indent=1) + "\n")
         (out / "recognition.md").write_text(
             f"# Action recognition, {args.objects}-object settings ({args.world} world)\n\n{table}\n"
-            f"{summary['skipped']} settings without an applicable action; "
+            f"{summary['skipped']} settings skipped (no applicable action, or the action could not be executed); "
             f"{summary['candidates_mean']} candidate (action, object) pairs on average.\n\n    {command}\n")
         print(f"wrote {out}/recognition.json, recognition.md")
     return 0

@@ -181,7 +181,11 @@ def trial(index: int, scene: Scene, program_path, *, world: str, samples: int, s
         return {"setting": index, "name": scene.name, "executed": None, "candidates": 0,
                 "error": "no applicable action"}
     executed = candidates[int(rng.integers(len(candidates)))]
-    after = model_world_executor(model, executed) if world == "model" else execute(scene, executed)
+    try:
+        after = model_world_executor(model, executed) if world == "model" else execute(scene, executed)
+    except Exception as e:  # e.g. an action the arm cannot execute here: counted, not fatal
+        return {"setting": index, "name": scene.name, "executed": str(executed), "candidates": len(candidates),
+                "error": f"could not execute {executed}: {type(e).__name__}: {e}"}
     if perception_noise_cm:
         after = {k: (x + rng.normal(0, perception_noise_cm), y + rng.normal(0, perception_noise_cm))
                  for k, (x, y) in after.items()}
