@@ -555,7 +555,8 @@ class ReferenceEngine:
             for (layer, g) in ev:
                 if layer == "c" and functor_key(g) in same and g not in w.cur_rv:
                     lw[i] = -np.inf
-            res[i] = any(True for _ in Prover(self.an, w).solve(body, {}, "query"))
+            if parts.log_weights[i] + lw[i] > -np.inf:  # a world the evidence excludes is not looked at
+                res[i] = any(True for _ in Prover(self.an, w).solve(body, {}, "query"))
         return res, lw
 
     def value(self, parts: "RefParticles", term, rng, evidence=None):
@@ -571,7 +572,7 @@ class ReferenceEngine:
                 if layer == "c" and functor_key(g) in same and g not in w.cur_rv:
                     lw[i] = -np.inf
             table = w.static_rv if time is None else {**st.rv, **w.cur_rv}
-            if rv in table:
+            if rv in table and parts.log_weights[i] + lw[i] > -np.inf:
                 v = table[rv]
                 if not isinstance(v, Num):
                     raise DCError(f"{term} has the non-numeric value {v}; expectation needs numbers")

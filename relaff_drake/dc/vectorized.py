@@ -715,12 +715,19 @@ class Compiler:
         name, args, where = dist.functor, dist.args, c.where
         ev_val = None
         if evk is not None:
+            # the observed value, as this variable's kind codes it (a number, or a symbol code);
+            # a symbol observed for a numeric variable is NaN and gets weight zero
             ev_val = self.reg("num" if name in bi.NUMERIC else "sym")
             ei = ev_val.i
             key = evk
+            eng = self.eng
 
             def op(R, E):
-                R[ei] = E.ev[key]
+                v = E.ev[key]
+                if ev_val.kind == "num":
+                    R[ei] = float(v.value) if isinstance(v, Num) else np.nan
+                else:
+                    R[ei] = float(eng.code(v))
             self.emit(op)
         if name == "val":
             v = _walk(args[0], s)
@@ -785,7 +792,8 @@ class Compiler:
         else:
             self.runtime_param_check(name, params, where)
         if ev_val is not None:
-            lp = self.fn(lambda x, *p: bi.logpdf_numeric(name, list(p), x), [ev_val] + params)
+            lp = self.fn(lambda x, *p: np.nan_to_num(bi.logpdf_numeric(name, list(p), x), nan=-np.inf),
+                         [ev_val] + params)
             return ev_val, tuple(params), lp
         o = self.reg("num")
         oi = o.i
@@ -1045,7 +1053,7 @@ class VectorEngine:
 
     # ---- running ---------------------------------------------------------------------------------------
     def _ev_values(self, evd: dict) -> dict:
-        return {k: (float(v.value) if isinstance(v, Num) else float(self.code(v))) for k, v in evd.items()}
+        return dict(evd)  # terms; each plan converts them to its variable's kind
 
     def _logw(self, plan, R, n):
         out = np.zeros(n)
