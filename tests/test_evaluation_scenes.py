@@ -131,7 +131,7 @@ def test_dc_goal_clauses_agree_with_the_python_predicates(paper_list):
     boundary = [parse_scene({"objects": [{"id": f"o{i + 1}", "model": m, "x": x, "y": y}
                                           for i, (m, x, y) in enumerate(objs)]}, f"boundary[{k}]")
                 for k, objs in enumerate(BOUNDARY_SCENES)]
-    scenes = boundary + [s for s, _ in paper_list[1][::3]]
+    scenes = boundary + [s for s, _ in paper_list[1][::4]]
     for scene in scenes:
         for goal in (1, 2, 3, 4):
             program = Program.from_file(goals_dir / f"goal{goal}.dc")

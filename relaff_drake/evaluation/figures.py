@@ -16,12 +16,13 @@ PANELS = (("goal_success", "Goal success (%)", 100.0), ("motor_success", "Motor 
           ("actions", "Average # of actions", 1.0))
 
 
-def _grouped_bars(ax, groups: list[str], series: dict[str, list[float | None]], ylim=None):
+def _grouped_bars(ax, groups: list[str], series: dict[str, list[float | None]], ylim=None, fmt="%.0f"):
     width = 0.8 / max(1, len(series))
     x = np.arange(len(groups))
     for k, (label, values) in enumerate(series.items()):
         heights = [np.nan if v is None else v for v in values]
         bars = ax.bar(x + (k - (len(series) - 1) / 2) * width, heights, width, label=label)
+        ax.bar_label(bars, labels=["" if v is None else fmt % v for v in values], fontsize=7, padding=1)
         for b, v in zip(bars, values):
             if v is None:  # no data: say so instead of drawing nothing
                 ax.text(b.get_x() + b.get_width() / 2, 0, "n/a", ha="center", va="bottom", fontsize=7)
@@ -43,8 +44,8 @@ def figure13(summary: dict, path: str | Path, title: str = "") -> Path:
         for n in counts:
             by_goal = {c["goal"]: c[key] for c in cells if c["objects"] == n}
             series[f"{n} objects"] = [None if by_goal.get(g) is None else by_goal[g] * scale for g in goals]
-        top = 105 if scale == 100.0 else max([v for s in series.values() for v in s if v is not None] + [1]) * 1.15
-        _grouped_bars(ax, [f"Goal {g}" for g in goals], series, (0, top))
+        top = 110 if scale == 100.0 else max([v for s in series.values() for v in s if v is not None] + [1]) * 1.15
+        _grouped_bars(ax, [f"Goal {g}" for g in goals], series, (0, top), "%.0f" if scale == 100.0 else "%.1f")
         ax.set_ylabel(label)
     handles, labels = axes.flat[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=len(counts), fontsize=9)
@@ -65,7 +66,7 @@ def faults_figure(rows: list[tuple[str, dict]], path: str | Path) -> Path:
         vals.append(s["all_goals"]["goal_success"]["mean"])
         series[label] = [None if v is None else 100 * v for v in vals]
     fig, ax = plt.subplots(figsize=(11, 4.5), constrained_layout=True)
-    _grouped_bars(ax, groups, series, (0, 105))
+    _grouped_bars(ax, groups, series, (0, 110))
     ax.set_ylabel("Goal success (%)")
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.set_title("Goal success, clean and under faults")
