@@ -239,7 +239,7 @@ def MakeStation(scenario: StationScenario, meshcat=None):
         from diagrams.cameras import add_stereo_cameras
 
         for name, port in add_stereo_cameras(builder, plant, scene_graph).items():
-            builder.ExportOutput(port, name)
+            builder.ExportOutput(port, name)  # e.g. "left_eye.color_image"
 
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role

@@ -261,12 +261,14 @@ def robot_sdf_text() -> str:
         "v", f"<box><size>{torso_w:.4g} 0.12 {torso_h:.4g}</size></box>", ROBOT_WHITE,
         (0, -0.02, torso_top - torso_h / 2, 0, 0, 0)))
     head_W = np.array(EYES_MIDPOINT_W)
+    # The head's shell sits behind the eyes (the cameras look out from the eye frames' origins, which
+    # must lie outside every visual); small dark eye balls just behind each eye frame.
     head = _link("head", head_W, _inertial(1.0, 0.01, 0.01, 0.01) + _visual(
-        "v", "<sphere><radius>0.075</radius></sphere>", ROBOT_WHITE, (0, -0.04, 0.0, 0, 0, 0)) + "".join(
-        _visual(f"{n}_ball", "<sphere><radius>0.018</radius></sphere>", (0.1, 0.1, 0.1, 1.0),
-                (sx * EYE_BASELINE_M / 2, 0.025, 0, 0, 0, 0)) for n, sx in (("l", -1), ("r", 1))) + _visual(
+        "v", "<sphere><radius>0.07</radius></sphere>", ROBOT_WHITE, (0, -0.10, 0.0, 0, 0, 0)) + "".join(
+        _visual(f"{n}_ball", "<sphere><radius>0.015</radius></sphere>", (0.1, 0.1, 0.1, 1.0),
+                (sx * EYE_BASELINE_M / 2, -0.02, 0, 0, 0, 0)) for n, sx in (("l", -1), ("r", 1))) + _visual(
         "neck", f"<cylinder><radius>0.03</radius><length>{head_W[2] - torso_top:.4g}</length></cylinder>",
-        ROBOT_GREY, (0, -0.04, -(head_W[2] - torso_top) / 2, 0, 0, 0)))
+        ROBOT_GREY, (0, -0.10, -(head_W[2] - torso_top) / 2, 0, 0, 0)))
     body = "\n    ".join([
         torso,
         "<joint name='torso_weld' type='fixed'><parent>world</parent><child>torso</child></joint>",

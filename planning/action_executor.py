@@ -1,0 +1,171 @@
+"""ActionExecutor: a LeafSystem that turns an action command into arm joint targets.
+
+Ports
+    input  command        abstract ActionCommand or None. A command with a new ``command_id``
+                          starts an action; the executor acts on the *believed* object pose in it.
+    input  robot_state    [q, v] of the robot's 14 joints (station port robot.state)
+    input  hand_force     |contact force| on [left, right] hand, N (station port robot.hand_force)
+    output desired_state  [q_d, v_d] for the plant's PD actuators (station port robot.desired_state)
+    output done           [1.0] when no action is running, else [0.0]
+    output status         abstract ExecutionStatus (command id, phase, force stop, notes)
+
+An action runs as the MotorSkills segments approach -> stroke -> release -> retreat. The approach
+and the retreat are guarded: a hand force above ``force_threshold_n`` stops them (the paper's force
+trigger). A stopped approach skips the stroke and retreats from where the hand is; a stopped
+retreat holds the arm where it is and ends the action. The mode, plan and timing live in abstract
+state, updated by a periodic unrestricted event.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planning.motor_skills import ActionUnreachable, MotorSkills, ObjectBelief, hand_strokes
+from relaff_drake.actions import Action
+
+FORCE_THRESHOLD_N = 3.0
+UPDATE_PERIOD_S = 0.01
+# A guard ignores the first moments of its segment (the hand may still be leaving a contact).
+GUARD_DELAY_S = 0.05
+
+
+@dataclass(frozen=True)
+class ActionCommand:
+    """One action to run, with the object's believed pose and size (table frame: cm, degrees)."""
+
+    action: Action
+    belief: ObjectBelief
+    command_id: int
+
+
+@dataclass(frozen=True)
+class ExecutionStatus:
+    command_id: int = -1  # the last command taken (-1: none yet)
+    phase: str = "idle"  # idle | approach | stroke | release | retreat | done | unreachable
+    stopped_by_force: str | None = None  # "approach" | "retreat" when the force trigger fired
+    notes: tuple[str, ...] = ()
+
+    @property
+    def finished(self) -> bool:
+        return self.phase in ("idle", "done", "unreachable")
+
+
+@dataclass
+class _Mode:
+    status: ExecutionStatus = field(default_factory=ExecutionStatus)
+    segments: list = field(default_factory=list)  # planning.motor_skills.Segment
+    trajectories: list = field(default_factory=list)
+    index: int = 0  # current segment
+    t_start: float = 0.0  # when the current segment started
+    q_hold: np.ndarray | None = None  # target when no segment runs
+
+
+class ActionExecutor:
+    """Factory wrapper so that importing this module does not import Drake."""
+
+    def __new__(cls, skills: MotorSkills | None = None, force_threshold_n: float = FORCE_THRESHOLD_N,
+                q_initial=None):
+        return _make_executor(skills or MotorSkills(), force_threshold_n, q_initial)
+
+
+def _make_executor(skills: MotorSkills, force_threshold_n: float, q_initial):
+    from pydrake.common.value import Value
+    from pydrake.systems.framework import BasicVector, LeafSystem
+
+    nq = skills.ik.num_q
+    # desired_state is in q order; the plant's PD ports want actuator order: they must coincide.
+    plant = skills.ik.plant
+    for i in range(plant.num_actuators()):
+        from pydrake.multibody.tree import JointActuatorIndex
+
+        if plant.get_joint_actuator(JointActuatorIndex(i)).joint().position_start() != i:
+            raise RuntimeError("robot model: actuator order differs from joint position order")
+
+    class _ActionExecutor(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.skills = skills
+            self.force_threshold_n = force_threshold_n
+            self._command = self.DeclareAbstractInputPort("command", Value[object](None))
+            self._state_in = self.DeclareVectorInputPort("robot_state", 2 * nq)
+            self._force_in = self.DeclareVectorInputPort("hand_force", 2)
+            q0 = np.array(skills.q_home if q_initial is None else q_initial, dtype=float)
+            self._mode = self.DeclareAbstractState(Value[object](_Mode(q_hold=q0)))
+            self.DeclareVectorOutputPort("desired_state", 2 * nq, self._calc_desired)
+            self.DeclareVectorOutputPort("done", 1, self._calc_done)
+            self.DeclareAbstractOutputPort("status", lambda: Value[object](ExecutionStatus()), self._calc_status)
+            self.DeclarePeriodicUnrestrictedUpdateEvent(UPDATE_PERIOD_S, 0.0, self._update)
+
+        # --- outputs ---------------------------------------------------------------------------
+        def _mode_of(self, context) -> _Mode:
+            return context.get_abstract_state(self._mode).get_value()
+
+        def _calc_desired(self, context, output: BasicVector):
+            m = self._mode_of(context)
+            if m.status.finished or not m.trajectories:
+                output.SetFromVector(np.concatenate([m.q_hold, np.zeros(nq)]))
+                return
+            traj = m.trajectories[m.index]
+            t = min(max(context.get_time() - m.t_start, 0.0), traj.end_time())
+            output.SetFromVector(np.concatenate([traj.value(t).ravel(), traj.EvalDerivative(t, 1).ravel()]))
+
+        def _calc_done(self, context, output):
+            output.SetFromVector([1.0 if self._mode_of(context).status.finished else 0.0])
+
+        def _calc_status(self, context, output):
+            output.set_value(self._mode_of(context).status)
+
+        # --- the discrete logic ----------------------------------------------------------------
+        def _update(self, context, state):
+            old = self._mode_of(context)
+            m = copy.copy(old)
+            t = context.get_time()
+            q_now = self._state_in.Eval(context)[:nq]
+            cmd = self._command.Eval(context) if self._command.HasValue(context) else None
+            if cmd is not None and cmd.command_id != m.status.command_id:
+                m = self._start(cmd, q_now, t)
+            elif not m.status.finished:
+                m = self._advance(m, q_now, t, self._force_in.Eval(context), cmd)
+            if m is not old:
+                state.get_mutable_abstract_state(self._mode).set_value(m)
+
+        def _start(self, cmd: ActionCommand, q_now, t) -> _Mode:
+            try:
+                plan = self.skills.plan(cmd.action, cmd.belief, q_now)
+            except ActionUnreachable as e:
+                return _Mode(ExecutionStatus(cmd.command_id, "unreachable", None, (str(e),)), q_hold=q_now.copy())
+            return _Mode(ExecutionStatus(cmd.command_id, plan.segments[0].name, None, tuple(plan.notes)),
+                         plan.segments, [s.trajectory() for s in plan.segments], 0, t, None)
+
+        def _advance(self, m: _Mode, q_now, t, force, cmd) -> _Mode:
+            seg = m.segments[m.index]
+            elapsed = t - m.t_start
+            arms = cmd.action.arms_used if cmd is not None else ("left", "right")
+            f = max(force[0] if "left" in arms else 0.0, force[1] if "right" in arms else 0.0)
+            if seg.guarded and elapsed > GUARD_DELAY_S and f > self.force_threshold_n:
+                if seg.name == "approach":
+                    # Contact before the stroke: abort the stroke, retreat from here.
+                    strokes = hand_strokes(cmd.action, cmd.belief)
+                    segs = self.skills.plan_retreat(q_now, strokes)
+                    st = ExecutionStatus(m.status.command_id, "retreat", "approach", m.status.notes)
+                    return _Mode(st, segs, [s.trajectory() for s in segs], 0, t, None)
+                st = ExecutionStatus(m.status.command_id, "done", "retreat", m.status.notes)
+                return _Mode(st, q_hold=q_now.copy())
+            if elapsed < seg.duration:
+                return m
+            if m.index + 1 < len(m.segments):
+                nxt = copy.copy(m)
+                nxt.index = m.index + 1
+                nxt.t_start = m.t_start + seg.duration
+                nxt.status = ExecutionStatus(m.status.command_id, m.segments[nxt.index].name,
+                                             m.status.stopped_by_force, m.status.notes)
+                return nxt
+            st = ExecutionStatus(m.status.command_id, "done", m.status.stopped_by_force, m.status.notes)
+            return _Mode(st, q_hold=seg.knots[-1].copy())
+
+    system = _ActionExecutor()
+    system.set_name("action_executor")
+    return system

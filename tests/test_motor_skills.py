@@ -1,0 +1,139 @@
+"""Motor skills alone: stroke geometry, IK postures, plans, and the ActionExecutor with fixed inputs."""
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pydrake")
+
+from models import robot as R  # noqa: E402
+from planning import motor_skills as M  # noqa: E402
+from relaff_drake.actions import parse_action  # noqa: E402
+
+SPRISM = (4.0, 8.0, 8.0)
+
+
+@pytest.fixture(scope="module")
+def skills():
+    return M.MotorSkills(seed=0)
+
+
+def test_landmarks_are_the_side_and_near_points():
+    b = M.ObjectBelief(0.0, 40.0, 0.0, SPRISM)
+    np.testing.assert_allclose(M.landmark_cm((1.0, 0.0), b), [-2.0, 40.0])  # right arm's tap: right side
+    np.testing.assert_allclose(M.landmark_cm((-1.0, 0.0), b), [2.0, 40.0])
+    np.testing.assert_allclose(M.landmark_cm((0.0, 1.0), b), [0.0, 36.0])  # push: the near point
+    turned = M.ObjectBelief(0.0, 40.0, 90.0, SPRISM)  # a quarter turn swaps the footprint's sides
+    np.testing.assert_allclose(M.landmark_cm((1.0, 0.0), turned), [-4.0, 40.0], atol=1e-9)
+
+
+def test_hand_strokes_follow_the_papers_directions():
+    b = M.ObjectBelief(5.0, 40.0, 0.0, SPRISM)
+    (s,) = M.hand_strokes(parse_action("tap(o1,right,10)"), b)
+    np.testing.assert_allclose(s.direction_W, [-1, 0, 0])  # table +x is world -X
+    np.testing.assert_allclose(s.start_W * 100, [-(5 - 2 - M.PRE_ACTION_GAP_CM), 40, M.CONTACT_HEIGHT_M * 100])
+    assert s.distance_m == pytest.approx(0.10)
+    (s,) = M.hand_strokes(parse_action("tap(o1,left,20)"), b)
+    np.testing.assert_allclose(s.direction_W, [1, 0, 0])
+    (s,) = M.hand_strokes(parse_action("push(o1,left,15)"), b)
+    np.testing.assert_allclose(s.direction_W, [0, 1, 0])
+    np.testing.assert_allclose(s.start_W[:2] * 100, [-5, 40 - 4 - M.PRE_ACTION_GAP_CM])
+
+
+def test_two_arm_push_spaces_hands_by_the_object_size():
+    bar = M.ObjectBelief(0.0, 40.0, 0.0, (27.0, 6.0, 5.0))
+    left, right = M.hand_strokes(parse_action("push(o1,both,15)"), bar)
+    assert (left.arm, right.arm) == ("left", "right")
+    spacing = (right.start_W[0] - left.start_W[0]) * 100  # the left hand at world -X
+    assert spacing == pytest.approx(27.0 - M.HAND_WIDTH_CM)
+    small = M.ObjectBelief(0.0, 40.0, 0.0, SPRISM)
+    left, right = M.hand_strokes(parse_action("push(o1,both,15)"), small)
+    assert (right.start_W[0] - left.start_W[0]) * 100 == pytest.approx(M.TWO_ARM_MIN_SPACING_CM)
+
+
+def test_ik_posture_meets_position_and_orientation(skills):
+    ik = skills.ik
+    p = np.array([-0.05, 0.40, M.CONTACT_HEIGHT_M])
+    d = np.array([-1.0, 0.0, 0.0])
+    q = ik.solve("right", "tap", p, d, ik.q_home)
+    assert q is not None
+    assert np.all(q >= ik.lower - 1e-6) and np.all(q <= ik.upper + 1e-6)
+    np.testing.assert_allclose(ik.contact_point_W("right", "tap", q), p, atol=M.POSITION_TOL_M * 1.8)
+    np.testing.assert_allclose(q[ik.arm_index["left"]], ik.q_home[ik.arm_index["left"]])  # other arm kept
+    ik.plant.SetPositions(ik.context, q)
+    Rm = ik.plant.CalcRelativeTransform(ik.context, ik.plant.world_frame(), ik.hand_frame["right"]).rotation().matrix()
+    n = Rm @ R.contact_normal_H("right", "tap")
+    assert math.degrees(math.acos(np.clip(n @ d, -1, 1))) <= M.NORMAL_CONE_DEG + 0.5
+    f = Rm @ R.FINGER_AXIS_H
+    assert abs(f[2]) <= math.sin(math.radians(10.5))  # fingers level
+
+
+def test_unreachable_pose_has_no_solution(skills):
+    ik = skills.ik
+    far = np.array([0.45, 0.75, M.CONTACT_HEIGHT_M])  # the far right corner of the table
+    assert ik.solve("left", "tap", far, np.array([1.0, 0, 0]), ik.q_home, restarts=2) is None
+
+
+def test_plan_has_the_four_phases_and_a_straight_stroke(skills):
+    b = M.ObjectBelief(0.0, 40.0, 0.0, SPRISM)
+    plan = skills.plan(parse_action("tap(o1,right,10)"), b, skills.q_home)
+    assert [s.name for s in plan.segments] == ["approach", "stroke", "release", "retreat"]
+    assert [s.guarded for s in plan.segments] == [True, False, False, True]
+    np.testing.assert_allclose(plan.segments[0].knots[0], skills.q_home)
+    np.testing.assert_allclose(plan.segments[-1].knots[-1], skills.q_home)
+    stroke = plan.segments[1]
+    pts = np.array([skills.ik.contact_point_W("right", "tap", q) for q in stroke.knots])
+    (s,) = M.hand_strokes(plan.action, b)
+    np.testing.assert_allclose(pts[0], s.start_W, atol=0.004)
+    np.testing.assert_allclose(pts[-1], s.end_W, atol=0.004)
+    off_line = np.linalg.norm(np.cross(pts - s.start_W, s.direction_W), axis=1)
+    assert off_line.max() < 0.005  # a straight Cartesian line
+    traj = stroke.trajectory()
+    np.testing.assert_allclose(traj.EvalDerivative(0.0, 1).ravel(), 0, atol=1e-9)
+    np.testing.assert_allclose(traj.EvalDerivative(traj.end_time(), 1).ravel(), 0, atol=1e-9)
+
+
+def test_plan_refuses_an_unreachable_object(skills):
+    b = M.ObjectBelief(40.0, 70.0, 0.0, SPRISM)  # far left corner, the right arm
+    with pytest.raises(M.ActionUnreachable, match="right arm"):
+        skills.plan(parse_action("tap(o1,right,10)"), b, skills.q_home)
+
+
+def _executor_run(skills, force, t_end):
+    from pydrake.systems.analysis import Simulator
+
+    from planning.action_executor import ActionCommand, ActionExecutor
+
+    ex = ActionExecutor(skills)
+    sim = Simulator(ex)
+    ctx = sim.get_mutable_context()
+    ex.GetInputPort("robot_state").FixValue(ctx, np.concatenate([skills.q_home, np.zeros(14)]))
+    ex.GetInputPort("hand_force").FixValue(ctx, np.array([0.0, force]))
+    cmd = ActionCommand(parse_action("tap(o1,right,10)"), M.ObjectBelief(0.0, 40.0, 0.0, SPRISM), 7)
+    ex.GetInputPort("command").FixValue(ctx, cmd)
+    phases = []
+    t = 0.0
+    while t < t_end:
+        t += 0.05
+        sim.AdvanceTo(t)
+        st = ex.GetOutputPort("status").Eval(ctx)
+        phases.append(st.phase)
+    return ex, ctx, phases, st
+
+
+def test_executor_plays_the_plan_and_reports_done(skills):
+    ex, ctx, phases, st = _executor_run(skills, force=0.0, t_end=6.0)
+    seen = list(dict.fromkeys(phases))
+    assert seen == ["approach", "stroke", "release", "retreat", "done"]
+    assert st.command_id == 7 and st.stopped_by_force is None
+    assert ex.GetOutputPort("done").Eval(ctx)[0] == 1.0
+    desired = ex.GetOutputPort("desired_state").Eval(ctx)
+    np.testing.assert_allclose(desired[:14], skills.q_home, atol=1e-9)
+
+
+def test_executor_force_trigger_stops_the_approach(skills):
+    ex, ctx, phases, st = _executor_run(skills, force=50.0, t_end=3.0)
+    assert "stroke" not in phases  # the approach was cut, no stroke was made
+    assert st.stopped_by_force in ("approach", "retreat")
+    assert st.phase == "done"
