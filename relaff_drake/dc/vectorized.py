@@ -396,9 +396,9 @@ class Compiler:
             return [(s2, m2) for s2, m2, _ in self.rv_matches(term, time, b, where)]
         if key in self.state_keys:
             if self.ctx == "prior":
-                return self.inline(term, self.an.prior.get(key, ()), b, where)
+                return self.inline(term, self.an.prior.get(key, ()), b, where, "c")
             return [(s2, m2) for s2, m2, _ in self.rv_matches(term, time, b, where, facts=True)]
-        return self.inline(term, self.an.same.get(key, ()), b, where)
+        return self.inline(term, self.an.same.get(key, ()), b, where, "c")
 
     def check_time(self, time, term, where):
         if time == "t+1":
@@ -418,8 +418,20 @@ class Compiler:
     def _num_term(v):
         return v if isinstance(v, Reg) else Num(v)
 
-    def inline(self, term, clauses, b, where):
-        """Unfold a deterministic predicate: the union of its clauses' branches."""
+    def inline(self, term, clauses, b, where, layer="s"):
+        """Unfold a deterministic predicate: the union of its clauses' branches. A ground call is
+        computed once per plan (its mask is memoised)."""
+        s, m = b
+        ground = _resolve(term, s)
+        if is_ground(ground) and not _has_reg(ground):
+            k = ("det", layer, ground)
+            if k not in self.memo:
+                self.memo[k] = self.m_or([bm for _s, bm in self._inline(ground, clauses, ({}, None), where)])
+            nm = self.m_and(m, self.memo[k])
+            return [] if nm is False else [(s, nm)]
+        return self._inline(term, clauses, b, where)
+
+    def _inline(self, term, clauses, b, where):
         key = functor_key(term)
         if key in self.active:
             raise VectorizeError(f"{where}: {key[0]}/{key[1]} is recursive and depends on random values; "
@@ -637,7 +649,7 @@ class Compiler:
         evk = (layer, g) if (layer, g) in self.ev_keys else None
         samples = []
         for c, s, m in pieces:
-            samples.append((c, m) + self.distribution(c, s, evk))
+            samples.append((c, m) + self.distribution(c, s, evk, m))
         # conflicts between clauses (and one clause with different parameters) in one particle
         for i in range(len(samples)):
             for j in range(i + 1, len(samples)):
@@ -707,7 +719,7 @@ class Compiler:
                 raise DCError(msg)
         self.emit(op)
 
-    def distribution(self, rc, s, evk):
+    def distribution(self, rc, s, evk, mask=None):
         """(value, params, logpdf) of one proof path's distribution; with evidence, the value is the
         observation and logpdf its log density."""
         c = rc.clause
@@ -799,12 +811,24 @@ class Compiler:
         oi = o.i
         pregs = [(j, p.i) for j, p in enumerate(params) if isinstance(p, Reg)]
         pbase = list(params)
+        mi = mask.i if isinstance(mask, Reg) else None
 
         def op(R, E):
             ps = list(pbase)
             for j, i in pregs:
                 ps[j] = R[i]
-            R[oi] = bi.sample_numeric(name, ps, E.rng, E.n)
+            if mi is None:
+                R[oi] = bi.sample_numeric(name, ps, E.rng, E.n)
+                return
+            # draw only for the particles where this clause applies (values elsewhere are unused)
+            idx = np.flatnonzero(R[mi])
+            out = np.zeros(E.n)
+            if idx.size == E.n:
+                out = bi.sample_numeric(name, ps, E.rng, E.n)
+            elif idx.size:
+                out[idx] = bi.sample_numeric(name, [p[idx] if isinstance(p, np.ndarray) and p.ndim else p for p in ps],
+                                             E.rng, idx.size)
+            R[oi] = out
         self.emit(op)
         return o, tuple(params), None
 
@@ -1117,13 +1141,14 @@ class VectorEngine:
         if isinstance(actions, (str, Struct, Atom)):
             actions = self.action_index(actions)
         acts = np.asarray(actions)
-        if acts.ndim == 0:
+        single = acts.ndim == 0
+        if single:
             acts = np.full(n, int(acts))
         if acts.shape != (n,) or (n and (acts.min() < 0 or acts.max() >= len(self.actions))):
             raise DCError(f"step: actions must be {n} indices into the {len(self.actions)} action terms")
         evd = normalise_evidence(evidence)
         evk = frozenset(evd)
-        uniq = np.unique(acts)
+        uniq = acts[:1] if single else np.unique(acts)
         plans = {int(k): self._plan_step(int(k), evk) for k in uniq}
         V = len(self.state_names)
         value, defined = np.zeros((V, n)), np.zeros((V, n), bool)
