@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -113,18 +114,27 @@ def main(argv=None) -> int:
     ap.add_argument("--scenes", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", help="write the per-object records here")
+    ap.add_argument("--noise", type=float, default=0.0,
+                    help="add Gaussian noise of this standard deviation (grey levels) to both images")
     args = ap.parse_args(argv)
 
     rng = np.random.default_rng(args.seed)
-    records, timings, render_s = [], [], []
+    noise_rng = np.random.default_rng(args.seed + 1)
+    records, timings, cpu, render_s = [], [], [], []
+    load_before = os.getloadavg()[0]
     for k in range(args.scenes):
         scene = random_scene(rng, int(rng.integers(2, 7)), k)
         t0 = time.perf_counter()
         images = camera_rig.render(scene)
         render_s.append(time.perf_counter() - t0)
+        left, right = images.left_rgb, images.right_rgb
+        if args.noise > 0:
+            left, right = (np.clip(im + noise_rng.normal(0, args.noise, im.shape), 0, 255).astype(np.uint8)
+                           for im in (left, right))
         perceiver = StereoPerceiver(images.rig, {o.id: o.color for o in scene.objects})
-        result = perceiver.perceive(images.left_rgb, images.right_rgb)
+        result = perceiver.perceive(left, right)
         timings.append(result.timings_ms)
+        cpu.append(result.cpu_ms)
         for o in scene.objects:
             seen = result.object(o.id)
             cat, covered = true_category(o, images)
@@ -144,7 +154,7 @@ def main(argv=None) -> int:
             print(f"  {k + 1}/{args.scenes} scenes", file=sys.stderr)
 
     print(f"# stereo perception: {args.scenes} scenes (seed {args.seed}), {len(records)} objects, "
-          "640 x 480, camera rig\n")
+          f"640 x 480, camera rig, image noise sigma {args.noise:g}\n")
     print("| objects | n | centre err median cm | p95 cm | within 2 cm | mean dx, dy cm | "
           "centroid err median (paper) | shape right | flagged | missing |")
     print("|---|---|---|---|---|---|---|---|---|---|")
@@ -176,12 +186,21 @@ def main(argv=None) -> int:
     false_flags = np.mean([bool(set(r["flags"]) - {"poor_fit"}) for r in clean]) if clean else float("nan")
     print(f"clean objects with a flag other than poor_fit: {100 * false_flags:.1f}%")
 
-    print("\n| stage (ms per frame pair) | mean | p95 | max |\n|---|---|---|---|")
+    print(f"\n| stage (ms per frame pair) | wall mean | wall p95 | CPU mean | CPU p95 | CPU max |\n"
+          "|---|---|---|---|---|---|")
     for stage in ("segment", "disparity", "triangulate", "fit", "total"):
-        v = [t[stage] for t in timings]
-        print(f"| {stage} | {np.mean(v):.1f} | {pct(v, 95):.1f} | {np.max(v):.1f} |")
+        v, c = [t[stage] for t in timings], [t[stage] for t in cpu]
+        print(f"| {stage} | {np.mean(v):.1f} | {pct(v, 95):.1f} | {np.mean(c):.1f} | {pct(c, 95):.1f} | "
+              f"{np.max(c):.1f} |")
+    n_obj = [len({r["id"] for r in records if r["scene"] == k}) for k in range(args.scenes)]
+    for n in (2, 6):
+        c = [t["total"] for t, m in zip(cpu, n_obj) if m == n]
+        if c:
+            print(f"| total, {n} objects | | | {np.mean(c):.1f} | {pct(c, 95):.1f} | {np.max(c):.1f} |")
     print(f"| (render both eyes incl. building the rig) | {1e3 * np.mean(render_s):.0f} | "
           f"{1e3 * pct(render_s, 95):.0f} | {1e3 * np.max(render_s):.0f} |")
+    print(f"\nload average (1 min) at start {load_before:.2f}, at end {os.getloadavg()[0]:.2f} on "
+          f"{os.cpu_count()} cores; CPU time counts every thread of the process")
     if args.json:
         Path(args.json).write_text(json.dumps(records, indent=1, default=float))
     return 0

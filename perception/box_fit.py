@@ -141,22 +141,53 @@ _STEPS = np.array([1e-3, 1e-3, 1e-2])
 HUBER_PX = 1.0   # residuals beyond this get less weight (segmentation outliers)
 
 
-def _residuals_batch(params: np.ndarray, dims, eyes, hulls=None):
-    """Residuals (B, N) of B poses; the hull vertex order of each eye is chosen on the first pose
-    (or given), so that nearby poses are compared on the same polygon."""
-    corners = box_corners_W(params[:, 0], params[:, 1], params[:, 2], dims)  # (B, 8, 3)
-    res, used = [], []
-    for i, e in enumerate(eyes):
-        uv = e.camera.project(corners)  # (B, 8, 2)
-        idx = hulls[i] if hulls is not None else cv2.convexHull(
-            uv[0].astype(np.float32), clockwise=False, returnPoints=False)[:, 0]
-        used.append(idx)
-        res.append(signed_distance(e.free_points, uv[:, idx]) + INSIDE_PX)
-    return np.concatenate(res, axis=1), used
+class _OutlineResiduals:
+    """Residuals of B poses against the free outline points of all eyes, in one vectorised pass.
+
+    Per eye, the silhouette's hull vertex order is chosen on the first pose of the batch, so that
+    nearby poses (the Jacobian's) are compared on the same polygon; the eyes' half-planes are
+    padded to one count by repeating one, which leaves the largest distance unchanged.
+    """
+
+    def __init__(self, eyes: list[EyeEvidence], dims_cm):
+        self.dims = dims_cm
+        self.eyes = eyes
+        self.R_T = np.stack([e.camera._R_CW_T for e in eyes])      # (E, 3, 3)
+        self.t = np.stack([e.camera._t_CW for e in eyes])          # (E, 3)
+        self.f = np.stack([e.camera._f for e in eyes])             # (E, 2)
+        self.c = np.stack([e.camera._c for e in eyes])             # (E, 2)
+        self.points = np.concatenate([e.free_points for e in eyes])            # (N, 2)
+        self.eye_of = np.concatenate([np.full(len(e.free_points), i) for i, e in enumerate(eyes)])
+
+    def __call__(self, params: np.ndarray) -> np.ndarray:
+        corners = box_corners_W(params[:, 0], params[:, 1], params[:, 2], self.dims)  # (B, 8, 3)
+        pc = np.einsum("bkj,eji->beki", corners, self.R_T) + self.t[None, :, None, :]   # (B, E, 8, 3)
+        uv = pc[..., :2] / pc[..., 2:3] * self.f[None, :, None, :] + self.c[None, :, None, :]
+        planes = []
+        for i in range(len(self.eyes)):
+            idx = cv2.convexHull(uv[0, i].astype(np.float32), clockwise=False, returnPoints=False)[:, 0]
+            planes.append(_half_planes(uv[:, i, idx]))                  # (B, K_i, 3)
+        k_max = max(p.shape[1] for p in planes)
+        planes = np.stack([np.concatenate([p, np.repeat(p[:, -1:], k_max - p.shape[1], axis=1)], axis=1)
+                           for p in planes], axis=1)                      # (B, E, K, 3)
+        hp = planes[:, self.eye_of]                                       # (B, N, K, 3)
+        d = self.points[None, :, None, 0] * hp[..., 0] + self.points[None, :, None, 1] * hp[..., 1] - hp[..., 2]
+        return d.max(axis=2) + INSIDE_PX                                  # (B, N)
+
+
+def _half_planes(poly: np.ndarray) -> np.ndarray:
+    """Outward unit normals and offsets (B, K, 3) = (nx, ny, n.p) of convex polygons (B, K, 2)."""
+    nxt = np.arange(1, poly.shape[1] + 1) % poly.shape[1]
+    e = poly[:, nxt] - poly
+    p0, e0 = poly[0], e[0]
+    sign = 1.0 if float(np.sum(p0[:, 0] * e0[:, 1] - p0[:, 1] * e0[:, 0])) >= 0 else -1.0
+    length = np.sqrt(e[..., 0] ** 2 + e[..., 1] ** 2) + 1e-12
+    nx, ny = sign * e[..., 1] / length, -sign * e[..., 0] / length
+    return np.stack([nx, ny, nx * poly[..., 0] + ny * poly[..., 1]], axis=-1)
 
 
 def _residuals(params, dims, eyes):
-    return _residuals_batch(np.asarray(params, float)[None], dims, eyes)[0][0]
+    return _OutlineResiduals(eyes, dims)(np.asarray(params, float)[None])[0]
 
 
 def _huber_cost(r):
@@ -182,34 +213,37 @@ def fit_box(eyes: list[EyeEvidence], dims_cm, x0: tuple[float, float, float], it
     n = sum(len(e.free_points) for e in eyes)
     if n < 8:
         return None
+    residuals = _OutlineResiduals(eyes, dims_cm)
+
+    def evaluate(q):
+        """Residuals and their Jacobian at pose q, in one batch of 4 poses."""
+        rb = residuals(np.vstack([q, q + np.diag(_STEPS)]))
+        return rb[0], ((rb[1:] - rb[0]) / _STEPS[:, None]).T
+
     p = np.array(x0, float)
     lam = 1e-3
-    r, _ = _residuals_batch(p[None], dims_cm, eyes)
-    r = r[0]
+    r, J = evaluate(p)
     cost = _huber_cost(r)
-    J = None
-    for _ in range(iterations):
-        batch = np.vstack([p, p + np.diag(_STEPS)])
-        rb, hulls = _residuals_batch(batch, dims_cm, eyes)
-        r = rb[0]
-        J = ((rb[1:] - r) / _STEPS[:, None]).T
+    tries = 0
+    for _ in range(iterations + 6):
         w = np.minimum(1.0, HUBER_PX / np.maximum(np.abs(r), 1e-12))
         JtW = J.T * w
         H, g = JtW @ J, JtW @ r
-        improved, step = False, np.zeros(3)
-        for _ in range(6):
-            try:
-                step = -np.linalg.solve(H + lam * np.diag(np.diag(H) + 1e-9), g)
-            except np.linalg.LinAlgError:
-                break
-            r_new = _residuals_batch((p + step)[None], dims_cm, eyes)[0][0]
-            c_new = _huber_cost(r_new)
-            if c_new < cost:
-                p, r, cost, lam, improved = p + step, r_new, c_new, max(lam / 5, 1e-6), True
-                break
-            lam *= 10
-        if not improved or np.all(np.abs(step) < [5e-3, 5e-3, 5e-2]):
+        try:
+            step = -np.linalg.solve(H + lam * np.diag(np.diag(H) + 1e-9), g)
+        except np.linalg.LinAlgError:
             break
+        r_new, J_new = evaluate(p + step)
+        c_new = _huber_cost(r_new)
+        if c_new < cost:
+            p, r, J, cost, lam = p + step, r_new, J_new, c_new, max(lam / 5, 1e-6)
+            tries += 1
+            if tries >= iterations or np.all(np.abs(step) < [5e-3, 5e-3, 5e-2]):
+                break
+        else:
+            lam *= 10
+            if lam > 1e4:
+                break
     rms = float(np.sqrt(np.median(r ** 2)) * 1.4826)
     try:
         cov = np.linalg.inv(J.T @ J) * max(rms, 0.3) ** 2

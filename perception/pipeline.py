@@ -26,7 +26,8 @@ from relaff_drake.frames import world_to_table_point
 OCCLUDED_FRACTION = 0.03    # share of the fitted silhouette covered by other objects
 MERGED_AREA_RATIO = 1.35    # region area / fitted silhouette area above which it may hold two
 POOR_FIT_PX = 1.5           # robust outline residual above which no catalogue box explains it
-GOOD_FIT_PX = 0.75          # ... below which a fit needs no second start
+GOOD_FIT_PX = 1.0           # ... below which a fit needs no second start
+SIBLING_ITERATIONS = 3      # LM steps for the second model of a shape, from the first one's pose
 MIN_SIGMA_CM = 0.25         # the fit's own covariance ignores model and pixel-grid errors
 
 
@@ -62,6 +63,7 @@ class PerceptionResult:
     ellipses: dict[str, MomentEllipse] = field(default_factory=dict)
     size_shape: dict[str, str | None] = field(default_factory=dict)  # shape from size alone
     fits: dict[str, BoxFit] = field(default_factory=dict)
+    cpu_ms: dict[str, float] = field(default_factory=dict)  # process CPU time per stage (all threads)
 
     def object(self, object_id: str) -> obs.ObservedObject:
         return next(o for o in self.objects if o.id == object_id)
@@ -117,35 +119,32 @@ class StereoPerceiver:
 
     def perceive(self, left_rgb: np.ndarray, right_rgb: np.ndarray) -> PerceptionResult:
         """All objects from one frame pair (RGB uint8 images, H x W x 3)."""
-        t = {}
-        t0 = time.perf_counter()
+        clock = _StageClock()
         left, merged_l = self.segment(left_rgb)
         right, merged_r = self.segment(right_rgb)
         merged = merged_l | merged_r
         owners = {"left": self._owner_image(left, left_rgb.shape[:2]),
                   "right": self._owner_image(right, right_rgb.shape[:2])}
-        t["segment"] = (time.perf_counter() - t0) * 1e3
+        clock.lap("segment")
 
-        t0 = time.perf_counter()
         disp = disparity(left_rgb, right_rgb, self.matcher)
-        t["disparity"] = (time.perf_counter() - t0) * 1e3
+        clock.lap("disparity")
 
-        t0 = time.perf_counter()
         centroid_W = {}
         both = [i for i in self.ids if left[i].area and right[i].area]
         if both:
             cl = np.array([left[i].centroid() for i in both])
             cr = np.array([right[i].centroid() for i in both])
             centroid_W = dict(zip(both, triangulate(self.rig, cl, cr)))
-        t["triangulate"] = (time.perf_counter() - t0) * 1e3
+        clock.lap("triangulate")
 
-        t0 = time.perf_counter()
-        result = PerceptionResult([], t, {"left": left, "right": right}, disp, centroid_W)
+        result = PerceptionResult([], clock.wall_ms, {"left": left, "right": right}, disp, centroid_W,
+                                  cpu_ms=clock.cpu_ms)
         for k, oid in enumerate(self.ids):
             result.objects.append(self._object(k, oid, left[oid], right[oid], owners, disp,
                                                centroid_W.get(oid), oid in merged, result))
-        t["fit"] = (time.perf_counter() - t0) * 1e3
-        t["total"] = sum(v for key, v in t.items() if key != "total")
+        clock.lap("fit")
+        clock.total()
         return result
 
     # -- one object ---------------------------------------------------------------------------
@@ -238,7 +237,10 @@ class StereoPerceiver:
                     continue
                 same = [f for n, f in out if CATALOGUE[n].shape == m.shape]
                 if same:
-                    f = fit_box(evidence, m.size_cm, (same[0].x, same[0].y, same[0].yaw_deg))
+                    # A sibling (a centimetre longer or shorter) starts at the first model's pose
+                    # and needs only a few steps from there.
+                    f = fit_box(evidence, m.size_cm, (same[0].x, same[0].y, same[0].yaw_deg),
+                                iterations=SIBLING_ITERATIONS)
                 else:
                     # From yaw 0 the fit converges for |yaw| up to ~45 degrees; a box turned
                     # further is found from a quarter turn.
@@ -257,6 +259,25 @@ class StereoPerceiver:
         if not fits:
             return None
         return min(fits, key=lambda nf: nf[1].cost_px)
+
+
+class _StageClock:
+    """Wall-clock and process CPU time per stage, in ms (CPU time tells the work on a shared machine)."""
+
+    def __init__(self):
+        self.wall_ms: dict[str, float] = {}
+        self.cpu_ms: dict[str, float] = {}
+        self._wall, self._cpu = time.perf_counter(), time.process_time()
+
+    def lap(self, stage: str) -> None:
+        wall, cpu = time.perf_counter(), time.process_time()
+        self.wall_ms[stage] = (wall - self._wall) * 1e3
+        self.cpu_ms[stage] = (cpu - self._cpu) * 1e3
+        self._wall, self._cpu = wall, cpu
+
+    def total(self) -> None:
+        self.wall_ms["total"] = sum(self.wall_ms.values())
+        self.cpu_ms["total"] = sum(self.cpu_ms.values())
 
 
 NEAR_PAD_PX = 4  # the crop around a region reaches this far, to see neighbours touching it
