@@ -1,7 +1,8 @@
 """The robot's two eyes: RgbdSensor colour cameras on the head, rendered with RenderEngineVtk.
 
-Intrinsics (both eyes): 640 x 480 pixels, 65 degrees vertical field of view (fx = fy = 376.8 px,
-horizontal field of view 81.8 degrees), principal point at the image centre. Eyes 68 mm apart.
+Intrinsics (both eyes): 640 x 480 pixels, 65 degrees vertical field of view (fx = fy = 376.72 px,
+horizontal field of view 80.7 degrees), principal point (319, 239) as rendered (see the VTK pitfall
+below), no distortion. Eyes 68 mm apart, parallel (the images come rectified).
 
 Where the eyes look from (a recommendation for the robot model; ``eye_poses_from_head`` computes it):
 the midpoint between the eyes at table (x, y, z) = (0, -5, 55) cm, pitched 55 degrees down. From there
@@ -183,3 +184,26 @@ def stereo_rig_from_poses(poses: dict | None = None) -> StereoRig:
     K = intrinsics()
     return StereoRig(*(PinholeCamera(K, np.asarray(poses[n], float), IMAGE_WIDTH, IMAGE_HEIGHT)
                        for n in EYE_NAMES))
+
+
+def add_stereo_perception(builder, station, colours: dict, plant_context=None):
+    """Add a StereoPerception fed by the station's exported eye images.
+
+    Args:
+        builder: the DiagramBuilder that holds ``station`` (a Diagram built with cameras on).
+        station: the station Diagram; its subsystem "plant" has the head and eye frames.
+        colours: object id -> RGB in [0, 1] (the robot knows ids and colours, not positions).
+        plant_context: where to read the head pose from (default: the plant's default context;
+            the head is fixed to the torso, so that is where it always is).
+    Returns:
+        The StereoPerception system (named "stereo_perception"); its output "observed_objects"
+        is the list of relaff_drake.observation.ObservedObject.
+    """
+    from perception.stereo_perception_system import StereoPerception
+
+    plant = station.GetSubsystemByName("plant")
+    context = plant.CreateDefaultContext() if plant_context is None else plant_context
+    perception = builder.AddSystem(StereoPerception(stereo_rig(plant, context), colours))
+    builder.Connect(station.GetOutputPort("left_eye.color_image"), perception.left_image_input_port())
+    builder.Connect(station.GetOutputPort("right_eye.color_image"), perception.right_image_input_port())
+    return perception

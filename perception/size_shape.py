@@ -64,34 +64,38 @@ def paper_size_cm(region_left: Region, disp: np.ndarray, rig: StereoRig) -> tupl
         return None, None
     mask = region_left.mask
     h, w = mask.shape
-    t = np.arange(-e.a, e.a + 0.5, 1.0)
     # Samples on the major axis and on two lines beside it (a third of the minor axis away).
-    offsets = (0.0, -e.b / 3.0, e.b / 3.0)
+    t = np.tile(np.arange(-e.a, e.a + 0.5, 1.0), 3)
+    off = np.repeat([0.0, -e.b / 3.0, e.b / 3.0], len(t) // 3)
     normal = np.array([-e.major[1], e.major[0]])
-    ts, ds = [], []
-    for off in offsets:
-        uv = e.centre + off * normal + t[:, None] * e.major - region_left.offset
-        ui, vi = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
-        ok = (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
-        ui, vi, tt = ui[ok], vi[ok], t[ok]
-        inside = mask[vi, ui] > 0
-        dd = disp[vi[inside] + region_left.v0, ui[inside] + region_left.u0]
-        good = np.isfinite(dd)
-        ts.append(tt[inside][good])
-        ds.append(dd[good])
-    ts, ds = np.concatenate(ts), np.concatenate(ds)
+    uv = e.centre - region_left.offset + off[:, None] * normal + t[:, None] * e.major
+    ui, vi = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
+    ok = (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
+    ui, vi, t = ui[ok], vi[ok], t[ok]
+    inside = mask[vi, ui] > 0
+    ui, vi, t = ui[inside], vi[inside], t[inside]
+    d = disp[vi + region_left.v0, ui + region_left.u0]
+    good = np.isfinite(d)
+    ts, ds = t[good], d[good].astype(float)
     if len(ts) < MIN_DISPARITY_SAMPLES:
         return None, e
     # A robust straight line d(t): least squares, then again without points > 2.5 MAD off.
-    A = np.column_stack([np.ones_like(ts), ts])
-    coef = np.linalg.lstsq(A, ds, rcond=None)[0]
-    r = ds - A @ coef
+    coef = _line_fit(ts, ds)
+    r = ds - (coef[0] + coef[1] * ts)
     mad = np.median(np.abs(r - np.median(r))) * 1.4826 + 1e-3
     keep = np.abs(r) < 2.5 * mad + 0.25
     if keep.sum() >= MIN_DISPARITY_SAMPLES:
-        coef = np.linalg.lstsq(A[keep], ds[keep], rcond=None)[0]
+        coef = _line_fit(ts[keep], ds[keep])
     d_ends = coef[0] + coef[1] * np.array([-e.a, e.a])
     if np.any(d_ends <= 1.0):
         return None, e
     p = points_from_disparity(rig, e.ends(), d_ends)
     return float(np.linalg.norm(p[1] - p[0]) * 100.0 * ELLIPSE_TO_RECTANGLE), e
+
+
+def _line_fit(t: np.ndarray, d: np.ndarray) -> tuple[float, float]:
+    """Least-squares (intercept, slope) of d over t (closed form; a flat line when t is constant)."""
+    tm, dm = t.mean(), d.mean()
+    var = np.mean((t - tm) ** 2)
+    slope = float(np.mean((t - tm) * (d - dm)) / var) if var > 1e-12 else 0.0
+    return float(dm - slope * tm), slope

@@ -203,3 +203,43 @@ def test_perceive_cli_refuses_a_bad_scene(tmp_path, capsys):
     path.write_text(json.dumps({"objects": [{"id": "a", "model": "cube", "x": 0, "y": 40}]}))
     assert main(["perceive", str(path), "--rig"]) == 2
     assert "unknown model 'cube'" in capsys.readouterr().err
+
+
+def test_stereo_perception_system_on_fixed_images(five):
+    """The LeafSystem's output for fixed image inputs is the pipeline's list of objects."""
+    from pydrake.systems.sensors import ImageRgba8U
+
+    from perception.stereo_perception_system import StereoPerception
+
+    scene, images, _ = five
+    system = StereoPerception(images.rig, {o.id: o.color for o in scene.objects})
+    context = system.CreateDefaultContext()
+    for port, rgb in ((system.left_image_input_port(), images.left_rgb),
+                      (system.right_image_input_port(), images.right_rgb)):
+        image = ImageRgba8U(rgb.shape[1], rgb.shape[0])
+        image.mutable_data[:, :, :3] = rgb
+        image.mutable_data[:, :, 3] = 255
+        port.FixValue(context, image)
+    objects = system.observed_objects_output_port().Eval(context)
+    assert [o.id for o in objects] == [o.id for o in scene.objects]
+    for o in scene.objects:
+        seen = next(s for s in objects if s.id == o.id)
+        assert seen.shape == o.shape and math.hypot(seen.x - o.x, seen.y - o.y) < 0.3
+    assert system.result(context).timings_ms["total"] > 0
+
+
+def test_stereo_perception_in_the_station():
+    """Wired to the station's eyes (robot, table and all): the same objects, through the diagram."""
+    station_module = pytest.importorskip("diagrams.station")
+    from pydrake.systems.framework import DiagramBuilder
+
+    scene = parse_scene({"objects": FIVE["objects"][:3]})
+    builder = DiagramBuilder()
+    station = builder.AddSystem(station_module.MakeStation(station_module.StationScenario(scene, cameras=True)))
+    perception = cameras.add_stereo_perception(builder, station, {o.id: o.color for o in scene.objects})
+    builder.ExportOutput(perception.observed_objects_output_port(), "observed_objects")
+    diagram = builder.Build()
+    objects = diagram.GetOutputPort("observed_objects").Eval(diagram.CreateDefaultContext())
+    for o in scene.objects:
+        seen = next(s for s in objects if s.id == o.id)
+        assert seen.shape == o.shape and math.hypot(seen.x - o.x, seen.y - o.y) < 0.5, o.id
