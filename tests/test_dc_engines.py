@@ -23,6 +23,9 @@ CASES = [
     # between/member/length on static facts inside random clauses
     ("item(I) := between(1, 4, I). s(I) ~ bool(0.5) := item(I), member(I, [2, 3]). l2 := length([a, b], 2).",
      "s(2) ~= true, s(3) ~= true, l2", None, ()),
+    # a symbolic random value used where a ground term is needed (split over its finite support)
+    ("c ~ uniform([a, b, c]). weight(a, 1). weight(b, 2). weight(c, 5). w ~ val(W) := c ~= C, weight(C, W). "
+     "big(C) := weight(C, W), W > 1.", "w ~= W, W >= 2, c ~= C, big(C)", None, ()),
     # evidence on a discrete variable (weighting)
     ("rain ~ bool(0.2). wet ~ bool(0.9) := rain ~= true. wet ~ bool(0.1) := rain ~= false.",
      "rain ~= true", ["wet ~= true"], ()),
@@ -78,6 +81,26 @@ def test_same_time_evidence_for_the_filter():
     x, _ = eng.get(ps, "x:t")
     w = np.exp(lw - lw.max())
     assert np.sum(w * x) / w.sum() == pytest.approx(0.5, abs=0.02)
+
+
+def test_observe_weights_particles_like_a_filter():
+    p = Program.from_text("x:0 ~ gaussian(0, 1). x:t+1 ~ gaussian(X, 1) := x:t ~= X, action(go). "
+                          "z:t ~ gaussian(X, 1) := x:t ~= X.")
+    eng = VectorEngine(p, actions=["go"])
+    rng = np.random.default_rng(1)
+    ps = eng.observe(eng.step(eng.prior(200_000, rng), 0, rng), {"z:t": 3.0}, rng)
+    x, _ = eng.get(ps, "x:t")
+    # x:1 ~ N(0, 2), z ~ N(x, 1), z = 3: posterior mean 3 * 2 / 3 = 2
+    assert np.sum(ps.weights() * x) == pytest.approx(2.0, abs=0.03)
+    with pytest.raises(DCError, match="not a same-time"):
+        eng.observe(ps, {"x:t": 1.0}, rng)
+
+
+def test_one_clause_two_proofs_with_different_parameters_is_an_error():
+    p = Program.from_text("o(1). o(2).\ny ~ gaussian(M, 1) := o(M).\n", "two.dc")
+    for make in (VectorEngine, ReferenceEngine):  # the vectorised engine finds it while compiling
+        with pytest.raises(DCError, match=r"two\.dc:2: y is defined twice by this clause with different parameters"):
+            probability(make(p), "y ~= _", n=50, seed=0)
 
 
 def test_registered_vectorised_predicate():

@@ -1195,6 +1195,18 @@ class VectorEngine:
         plan, R, lw = self._eval(ps, "holds", goals, build, rng, evidence)
         return _mask(plan.result, R, ps.n), lw
 
+    def observe(self, ps: ParticleSet, evidence, rng: np.random.Generator) -> ParticleSet:
+        """The particle filter's update: ``ps`` with log-weights increased by the log-likelihood of
+        evidence on same-time variables, e.g. {"obsX(o1):t": 3.2} for an observation model
+        ``obsX(O):t ~ gaussian(X, 0.25) := coordX(O):t ~= X.`` (values and state are unchanged)."""
+        evd = normalise_evidence(evidence)
+        for layer, g in evd:
+            if not (layer == "c" and functor_key(g) in self.an.same):
+                raise DCError(f"observe: {g} is not a same-time (:t) random variable; observations are "
+                              "written as same-time clauses, e.g. obsX(O):t ~ gaussian(X, V) := coordX(O):t ~= X")
+        _ok, lw = self.holds(ps, "true", rng, evidence=evd)
+        return ParticleSet(ps.t, ps.value, ps.defined, ps.log_weights + lw)
+
     def value(self, ps: ParticleSet, term, rng: np.random.Generator, evidence=None):
         """(values (N,), defined (N,), log-weight increments) of a ground numeric random variable."""
         t = parse_single(term, "term") if isinstance(term, str) else term
