@@ -40,7 +40,10 @@ def render(scene, use_station: bool = True):
 
         im = camera_rig.render(scene)
         return im.left_rgb, im.right_rgb, im.rig
-    from diagrams.station import MakeStation, StationScenario
+    try:
+        from diagrams.station import MakeStation, StationScenario
+    except ImportError as e:
+        raise UserError(f"the station cannot be built here ({e}); --rig renders without the robot") from None
 
     diagram = MakeStation(StationScenario(scene, cameras=True))
     context = diagram.CreateDefaultContext()
