@@ -222,13 +222,35 @@ def _run_serial(tasks, episode_fn, config, progress):
         progress.add(run_one(episode_fn, scene, options, config.timeout_s))
 
 
+def _canary(episode_fn) -> bool:
+    """An empty task: a worker that runs it can start and import the episode function's module."""
+    return callable(episode_fn)
+
+
+def _fresh_pool(ctx, workers: int, episode_fn) -> ProcessPoolExecutor:
+    """A process pool whose workers are known to start, so that a later death is an episode's.
+
+    Raises:
+        UserError: a fresh worker dies (or fails) on the empty task.
+    """
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    try:
+        pool.submit(_canary, episode_fn).result(timeout=300)
+    except Exception as e:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise UserError(f"the episode worker processes cannot start ({type(e).__name__}: {e}); "
+                        "run with --workers 1 to see the error in this process") from None
+    return pool
+
+
 def _run_pool(tasks, episode_fn, config, workers, progress):
     """A process pool with at most ``workers`` episodes in flight, so that a dying worker is tied
-    to the episodes it was running; those are retried one at a time."""
+    to the episodes it was running: those are retried, one at a time, in a pool that is known to
+    start; one that kills its worker MAX_WORKER_DEATHS times is recorded as a failure."""
     pending = deque(tasks)
     deaths: Counter = Counter()
     ctx = multiprocessing.get_context("forkserver")
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    pool = _fresh_pool(ctx, workers, episode_fn)
     inflight: dict = {}
     try:
         while pending or inflight:
@@ -237,32 +259,39 @@ def _run_pool(tasks, episode_fn, config, workers, progress):
                 if suspect and inflight:
                     break  # a suspect runs alone
                 task = pending.popleft()
-                inflight[pool.submit(run_one, episode_fn, task[1], task[2], config.timeout_s)] = task
+                try:
+                    inflight[pool.submit(run_one, episode_fn, task[1], task[2], config.timeout_s)] = task
+                except BrokenProcessPool:  # a worker died since the last wait: its future tells whose
+                    pending.appendleft(task)
+                    break
                 if suspect:
                     break
+            if not inflight:  # broken with nothing in flight: start again
+                pool.shutdown(wait=True, cancel_futures=True)
+                pool = _fresh_pool(ctx, workers, episode_fn)
+                continue
             finished, _ = wait(inflight, return_when=FIRST_COMPLETED)
-            broken = False
+            died = []
             for fut in finished:
-                i, scene, options = inflight.pop(fut)
+                task = inflight.pop(fut)
                 try:
                     progress.add(fut.result())
                 except BrokenProcessPool:
-                    broken = True
+                    died.append(task)
+                except Exception as e:  # e.g. the record could not be sent back
+                    progress.add(_failure(task[0], task[1], task[2], f"{type(e).__name__}: {e}"))
+            if died:
+                died += list(inflight.values())  # the others die with the pool
+                inflight.clear()
+                pool.shutdown(wait=True, cancel_futures=True)
+                pool = _fresh_pool(ctx, workers, episode_fn)  # raises if no worker can start at all
+                for i, scene, options in died:
                     deaths[i] += 1
                     if deaths[i] >= MAX_WORKER_DEATHS:
                         progress.add(_failure(i, scene, options, "the worker process died while running "
                                               f"this episode ({deaths[i]} times; a crash in native code?)"))
                     else:
                         pending.appendleft((i, scene, options))
-                except Exception as e:  # e.g. the record could not be sent back
-                    progress.add(_failure(i, scene, options, f"{type(e).__name__}: {e}"))
-            if broken:
-                for fut in list(inflight):  # the others die with the pool: run them again
-                    i, scene, options = inflight.pop(fut)
-                    deaths[i] += 1
-                    pending.appendleft((i, scene, options))
-                pool.shutdown(wait=True, cancel_futures=True)
-                pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
     finally:
         pool.shutdown(wait=not inflight, cancel_futures=True)
 
