@@ -26,6 +26,11 @@ CASES = [
     # a symbolic random value used where a ground term is needed (split over its finite support)
     ("c ~ uniform([a, b, c]). weight(a, 1). weight(b, 2). weight(c, 5). w ~ val(W) := c ~= C, weight(C, W). "
      "big(C) := weight(C, W), W > 1.", "w ~= W, W >= 2, c ~= C, big(C)", None, ()),
+    # continuous evidence that decides which clauses apply, and evidence on a derived variable
+    ("x ~ contUniform(0, 10). y ~ gaussian(X, 1) := x ~= X, X > 5. y ~ gaussian(0, 1) := x ~= X, X =< 5.",
+     "y ~= Y, Y > 6.5", ["x ~= 7"], ()),
+    ("a ~ gaussian(0, 1). b ~ gaussian(A, 1) := a ~= A. c ~ gaussian(B, 0.5) := b ~= B.",
+     "a ~= A, A > 0.5", ["c ~= 1.5"], ()),
     # evidence on a discrete variable (weighting)
     ("rain ~ bool(0.2). wet ~ bool(0.9) := rain ~= true. wet ~ bool(0.1) := rain ~= false.",
      "rain ~= true", ["wet ~= true"], ()),

@@ -114,3 +114,15 @@ def test_goal_clauses_left_inshelf_near():
         assert h("near(s1, b1):t") and h("near(b1, s1):t") and not h("near(s1, s2):t")  # 5^2 + 7^2 < 100
         assert not h("near(s1, s1):t")
         assert not h("goal:t")  # s2 is right of b1
+
+
+@pytest.mark.parametrize("engine_cls,n", [(VectorEngine, 100_000), (ReferenceEngine, 2000)])
+def test_equation1_query_with_continuous_evidence(engine_cls, n):
+    # Mu = 7.05 + 0.57 * 7 + 0.02 * 2 = 11.08, variance 0.41: P(displX > 11) = Phi(0.08 / 0.6403) = 0.5497
+    eng = engine_cls(Program.from_file(FIX / "equation1.dc"))
+    ev = ["distX(o1, o2) ~= 7", "distY(o1, o2) ~= 2"]
+    p = probability(eng, "displX(o2) ~= D, D > 11", ev, n=n, seed=9)
+    assert abs(p - 0.5497) < 4 * np.sqrt(0.25 / n)
+    assert probability(eng, "displX(o2) ~= D, D > 5", ev, n=n, seed=10) == pytest.approx(1.0)
+    # out of approx_ok's range the secondary object is not displaced at all
+    assert probability(eng, "displX(o2) ~= _", ["distX(o1, o2) ~= 16", "distY(o1, o2) ~= 2"], n=200, seed=11) == 0.0

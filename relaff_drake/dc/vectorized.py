@@ -737,9 +737,9 @@ class Compiler:
             def op(R, E):
                 v = E.ev[key]
                 if ev_val.kind == "num":
-                    R[ei] = float(v.value) if isinstance(v, Num) else np.nan
+                    R[ei] = np.full(E.n, float(v.value) if isinstance(v, Num) else np.nan)
                 else:
-                    R[ei] = float(eng.code(v))
+                    R[ei] = np.full(E.n, float(eng.code(v)))
             self.emit(op)
         if name == "val":
             v = _walk(args[0], s)
@@ -821,7 +821,7 @@ class Compiler:
                 R[oi] = bi.sample_numeric(name, ps, E.rng, E.n)
                 return
             # draw only for the particles where this clause applies (values elsewhere are unused)
-            idx = np.flatnonzero(R[mi])
+            idx = np.flatnonzero(np.broadcast_to(R[mi], (E.n,)))
             out = np.zeros(E.n)
             if idx.size == E.n:
                 out = bi.sample_numeric(name, ps, E.rng, E.n)

@@ -1,0 +1,152 @@
+"""The station whole: resting boxes, the paper's actions moving objects as they should, the CLI."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pydrake")
+
+from diagrams.run_action import simulate_action  # noqa: E402
+from diagrams.station import MakeStation, StationScenario, home_positions, object_poses_cm  # noqa: E402
+from relaff_drake.actions import parse_action  # noqa: E402
+from relaff_drake.cli import main  # noqa: E402
+from relaff_drake.scene import parse_scene  # noqa: E402
+
+
+def scene(*objects):
+    return parse_scene({"objects": [dict(zip(("id", "model", "x", "y"), o)) for o in objects]})
+
+
+def act(sc, text):
+    out = simulate_action(sc, parse_action(text))
+    assert out.status.phase == "done"
+    return out
+
+
+def test_station_ports_are_named_instance_signal():
+    station = MakeStation(StationScenario(scene(("o1", "sprism_a", 0, 40))))
+    assert station.get_name() == "station"
+    inputs = {station.get_input_port(i).get_name() for i in range(station.num_input_ports())}
+    outputs = {station.get_output_port(i).get_name() for i in range(station.num_output_ports())}
+    assert inputs == {"robot.desired_state"}
+    assert {"robot.state", "robot.hand_force", "plant.body_poses", "plant.contact_results",
+            "scene_graph.query_object"} <= outputs
+    plant = station.GetSubsystemByName("plant")
+    ctx = plant.GetMyContextFromRoot(station.CreateDefaultContext())
+    assert object_poses_cm(plant, ctx) == {"o1": pytest.approx((0.0, 40.0, 0.0), abs=1e-9)}
+
+
+def test_resting_objects_stay_within_2mm_over_5s():
+    from pydrake.systems.analysis import Simulator
+
+    sc = scene(("a", "sprism_a", -20, 30), ("b", "sprism_b", -16, 30),  # touching side by side
+               ("c", "bprism_a", 5, 45), ("d", "lbar", 15, 62), ("e", "bprism_b", 30, 30))
+    station = MakeStation(StationScenario(sc))
+    sim = Simulator(station)
+    root = sim.get_mutable_context()
+    station.GetInputPort("robot.desired_state").FixValue(root, np.concatenate([home_positions(), np.zeros(14)]))
+    plant = station.GetSubsystemByName("plant")
+    pc = plant.GetMyContextFromRoot(root)
+
+    def positions():
+        return {o: plant.EvalBodyPoseInWorld(pc, plant.GetBodyByName("body", plant.GetModelInstanceByName(o)))
+                .translation().copy() for o in sc.ids}
+
+    start = positions()
+    sim.AdvanceTo(5.0)
+    end = positions()
+    for o in sc.ids:
+        assert np.linalg.norm(end[o] - start[o]) < 0.002, o  # no sinking, creeping or falling
+
+
+def test_right_tap_moves_a_small_prism_about_10cm_left():
+    out = act(scene(("o1", "sprism_a", 0, 40)), "tap(o1,right,10)")
+    dx, dy = out.displacement("o1")
+    assert 6 <= dx <= 14 and abs(dy) < 2
+    assert out.heights_cm["o1"] == pytest.approx(4.0, abs=0.3)  # still upright
+
+
+def test_left_tap_mirrors_the_right():
+    right = act(scene(("o1", "sprism_a", 0, 40)), "tap(o1,right,10)").displacement("o1")
+    left = act(scene(("o1", "sprism_a", 0, 40)), "tap(o1,left,10)").displacement("o1")
+    assert -14 <= left[0] <= -6 and abs(left[1]) < 2
+    assert abs(left[0] + right[0]) < 1.5
+
+
+def test_push_moves_a_small_prism_about_15cm_away():
+    out = act(scene(("o1", "sprism_a", -10, 30)), "push(o1,right,15)")
+    dx, dy = out.displacement("o1")
+    assert 10 <= dy <= 20 and abs(dx) < 3
+
+
+def test_two_arm_push_moves_a_big_prism_away():
+    out = act(scene(("o1", "bprism_a", 0, 30)), "push(o1,both,15)")
+    dx, dy = out.displacement("o1")
+    assert dy >= 8 and abs(dx) < 3
+
+
+def test_tap_on_an_object_touching_a_neighbour_moves_the_neighbour():
+    sc = scene(("o1", "sprism_a", -4, 40), ("o2", "sprism_b", 0, 40))  # o2 touches o1's left side
+    out = act(sc, "tap(o1,right,10)")
+    assert out.displacement("o2")[0] > 3
+    assert out.displacement("o1")[0] > 2
+
+
+def _write(tmp_path, data):
+    p = tmp_path / "scene.json"
+    p.write_text(json.dumps(data))
+    return str(p)
+
+
+def test_cli_act_prints_json_before_and_after(tmp_path, capsys):
+    path = _write(tmp_path, {"objects": [{"id": "o1", "model": "sprism_a", "x": 0, "y": 40},
+                                         {"id": "o2", "model": "lbar", "x": -20, "y": 60}]})
+    assert main(["act", path, "--action", "tap(o1,left,10)", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["action"] == "tap(o1,left,10)"
+    assert set(out["before"]) == set(out["after"]) == {"o1", "o2"}
+    assert set(out["before"]["o1"]) == {"x", "y", "yaw_deg"}
+    assert out["after"]["o1"]["x"] < out["before"]["o1"]["x"] - 5
+    assert abs(out["after"]["o2"]["x"] - out["before"]["o2"]["x"]) < 0.5
+
+
+def test_cli_act_refuses_unreachable_action_before_simulating(tmp_path, capsys, monkeypatch):
+    import diagrams.run_action as ra
+
+    def boom(*a, **k):
+        raise AssertionError("simulated an unreachable action")
+
+    monkeypatch.setattr(ra, "build_action_diagram", boom)
+    path = _write(tmp_path, {"objects": [{"id": "far", "model": "sprism_a", "x": 35, "y": 45}]})
+    assert main(["act", path, "--action", "tap(far,right,10)"]) == 2
+    err = capsys.readouterr().err
+    assert "'far'" in err and "right arm" in err and "tap" in err
+
+
+@pytest.mark.parametrize("objects, words", [
+    ([{"id": "o1", "model": "cylinder", "x": 0, "y": 40}], ["'o1'", "unknown model"]),
+    ([{"id": "O1", "model": "sprism_a", "x": 0, "y": 40}], ["'O1'", "identifier"]),
+    ([{"id": "o1", "model": "sprism_a", "x": 0, "y": 40}, {"id": "o1", "model": "lbar", "x": 0, "y": 60}],
+     ["'o1'", "repeats"]),
+    ([{"id": "o1", "model": "sprism_a", "x": 0, "y": 40}, {"id": "o2", "model": "sprism_b", "x": 1, "y": 41}],
+     ["'o2'", "overlaps"]),
+    ([{"id": "o1", "model": "sprism_a", "x": 0, "y": 90}], ["'o1'", "off the table"]),
+    ([{"id": "o1", "model": "sprism_a", "x": "0", "y": 40}], ["'o1'", "number"]),
+])
+def test_cli_act_refuses_bad_scenes(tmp_path, capsys, monkeypatch, objects, words):
+    import diagrams.run_action as ra
+
+    monkeypatch.setattr(ra, "build_action_diagram", lambda *a, **k: pytest.fail("simulated a bad scene"))
+    path = _write(tmp_path, {"objects": objects})
+    assert main(["act", path, "--action", "tap(o1,right,10)"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1  # one line, no traceback
+    for w in words:
+        assert w in err
+
+
+def test_cli_act_refuses_an_unknown_object(tmp_path, capsys):
+    path = _write(tmp_path, {"objects": [{"id": "o1", "model": "sprism_a", "x": 0, "y": 40}]})
+    assert main(["act", path, "--action", "tap(o9,right,10)"]) == 2
+    assert "'o9'" in capsys.readouterr().err
