@@ -2,10 +2,11 @@
 
 ``simulate_episode(episode)`` is the "drake" simulator of relaff_drake/exploration.py:
 
-1. the action's start and end hand poses are checked for IK solutions (the action space, the
-   paper's section 4.1); outside it nothing is simulated and the row says so;
-2. the station simulates the action (diagrams/run_action.simulate_action) on the true scene;
-3. the eyes render the scene before and after (diagrams/camera_rig: the table, the boxes and the two
+1. the station simulates the action (diagrams/run_action.simulate_action) on the true scene; the
+   executor plans the hand strokes with Drake's InverseKinematics, and an action with no IK
+   solution is not executed: the row records it outside the action space (the paper's section
+   4.1 learns action spaces exactly so; the precomputed maps are not consulted here);
+2. the eyes render the scene before and after (diagrams/camera_rig: the table, the boxes and the two
    eyes, no arms: the arms are back at home after an action) and stereo perception
    (perception/pipeline.StereoPerceiver) measures each object's centre: the perceived effects.
 """
@@ -37,11 +38,14 @@ def simulate_episode(ep: Episode) -> Outcome:
     seen_before = perceive_centres(scene)
     true_before = {o.id: (o.x, o.y) for o in scene.objects}
     try:
-        out = simulate_action(scene, ep.action, check_reach=True)
-    except ActionUnreachable:
-        return Outcome(False, true_before, None, seen_before, None)
+        out = simulate_action(scene, ep.action, check_reach=False)
+    except ActionUnreachable as e:
+        return Outcome(False, true_before, None, seen_before, None, note=f"no IK solution: {e}")
     # The station settles the boxes on the table before the action: measure from its own start.
     true_before = {k: (v[0], v[1]) for k, v in out.before.items()}
     true_after = {k: (v[0], v[1]) for k, v in out.after.items()}
     seen_after = perceive_centres(scene.with_poses(out.after))
-    return Outcome(True, true_before, true_after, seen_before, seen_after)
+    notes = list(out.status.notes)
+    if out.status.stopped_by_force:
+        notes.insert(0, f"force stop on {out.status.stopped_by_force}")
+    return Outcome(True, true_before, true_after, seen_before, seen_after, note="; ".join(notes))

@@ -63,6 +63,7 @@ class Outcome:
         true_before, true_after: true centres per object id (``true_after`` None if not executed).
         seen_before, seen_after: perceived centres per id, None for an object perception missed
             (``seen_after`` None if not executed).
+        note: what the executor reported besides success (force stop, stroke cut short), if anything.
     """
 
     executed: bool
@@ -70,6 +71,7 @@ class Outcome:
     true_after: dict[str, tuple[float, float]] | None
     seen_before: dict[str, tuple[float, float] | None]
     seen_after: dict[str, tuple[float, float] | None] | None
+    note: str = ""
 
 
 def _place(rng: np.random.Generator, kind: str, distance: float, main_model: str, sec_model: str,
@@ -78,8 +80,8 @@ def _place(rng: np.random.Generator, kind: str, distance: float, main_model: str
     ms, ss = CATALOGUE[main_model].shape, CATALOGUE[sec_model].shape
     for _ in range(200):
         mx, my = rng.uniform(*MAIN_X_CM), rng.uniform(*MAIN_Y_CM)
-        if reachable is not None and rng.random() < 0.9 and not all(
-                reachable(a, kind, mx, my) for a in (("left", "right") if arm == "both" else (arm,))):
+        if reachable is not None and rng.random() < 0.9 and not reachable(
+                arm, kind, mx, my, distance_cm=distance, size_cm=CATALOGUE[main_model].size_cm):
             continue  # mostly inside the action space; a tenth anywhere, to record its edge
         if rng.random() < NEAR_SHARE:
             # In the normalised coordinates of learning/geometry.py: from touching to a little past
@@ -98,8 +100,8 @@ def plan_episode(seed: int, index: int, reachable=None) -> Episode:
     """Episode ``index`` of the run with ``seed``: random shape pair, models, action and positions.
 
     Args:
-        reachable: optional ``reachable(arm, kind, x_cm, y_cm) -> bool`` (the IK action spaces);
-            with it, most main objects are placed where the arm can act.
+        reachable: optional planning.reachability.reachable (the IK action spaces); with it, most
+            main objects are placed where the arm can act.
     """
     rng = np.random.default_rng([seed, index])
     kind, arm, distance = ACTION_TYPES[rng.integers(len(ACTION_TYPES))]
@@ -132,7 +134,7 @@ def outcome_row(ep: Episode, out: Outcome) -> schema.ExplorationRow:
         sec_id=s.id, sec_model=s.model, sec_shape=s.shape, action=ep.action.kind, arm=ep.action.arm,
         param=float(ep.action.distance_cm), main_x=tb["o1"][0], main_y=tb["o1"][1], sec_x=tb["o2"][0],
         sec_y=tb["o2"][1], distX=seen_dist[0], distY=seen_dist[1], distX_true=tb["o2"][0] - tb["o1"][0],
-        distY_true=tb["o2"][1] - tb["o1"][1], in_action_space=out.executed,
+        distY_true=tb["o2"][1] - tb["o1"][1], in_action_space=out.executed, exec_note=out.note,
     )
     if out.executed:
         ta = out.true_after
@@ -216,9 +218,11 @@ def _run_one(args: tuple[int, int]) -> schema.ExplorationRow:
 def load_reachable():
     """The IK action spaces as ``reachable(arm, kind, x, y)``, or None where they are not built."""
     try:
-        from planning.reachability import reachable  # noqa: PLC0415
-    except ImportError:
-        return None
+        from planning.reachability import load_maps, reachable  # noqa: PLC0415
+
+        load_maps()
+    except (ImportError, RuntimeError, KeyError, OSError, ValueError):
+        return None  # not installed, the maps not built (MapsMissing), or a map file being rebuilt
     return reachable
 
 
@@ -266,7 +270,8 @@ def run_exploration(n_actions: int, seed: int, out: str | Path, workers: int = 1
         schema.write_header(out)
     have = {r.episode for r in done}
     todo = [(seed, i) for i in range(n_actions) if i not in have]
-    with_reach = use_reachability and load_reachable() is not None
+    # The kinematic stand-in has no action spaces, so its runs never depend on the maps.
+    with_reach = use_reachability and simulator != "kinematic" and load_reachable() is not None
     rows = list(done)
     bar = tqdm(total=n_actions, initial=len(have & set(range(n_actions))), unit="action",
                desc="exploring", disable=not progress, dynamic_ncols=True)

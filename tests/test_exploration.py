@@ -29,7 +29,7 @@ def test_kinematic_outcome_moves_the_secondary_only_when_in_reach():
 
 def test_interrupted_run_resumes_without_lost_or_duplicated_rows(tmp_path, monkeypatch):
     full = tmp_path / "full.csv"
-    ex.run_exploration(25, 3, full, simulator="kinematic", progress=False)
+    ex.run_exploration(25, 3, full, simulator="kinematic", progress=False, use_reachability=False)
     calls = []
 
     def flaky(ep):
@@ -41,15 +41,15 @@ def test_interrupted_run_resumes_without_lost_or_duplicated_rows(tmp_path, monke
     monkeypatch.setattr(ex, "load_simulator", lambda name: flaky if name == "flaky" else ex.kinematic_episode)
     part = tmp_path / "part.csv"
     with pytest.raises(KeyboardInterrupt):
-        ex.run_exploration(25, 3, part, simulator="flaky", progress=False)
+        ex.run_exploration(25, 3, part, simulator="flaky", progress=False, use_reachability=False)
     assert len(read_exploration_csv(part)) == 10
     with part.open("a") as f:
         f.write("10,3,o1,sprism_a,spri")  # and the last write was cut off
     with pytest.raises(UserError, match="exists: continue it with --resume"):
-        ex.run_exploration(25, 3, part, simulator="kinematic", progress=False)
+        ex.run_exploration(25, 3, part, simulator="kinematic", progress=False, use_reachability=False)
     with pytest.raises(UserError, match="was written with --seed 3"):
-        ex.run_exploration(25, 4, part, resume=True, simulator="kinematic", progress=False)
-    ex.run_exploration(25, 3, part, resume=True, simulator="kinematic", progress=False)
+        ex.run_exploration(25, 4, part, resume=True, simulator="kinematic", progress=False, use_reachability=False)
+    ex.run_exploration(25, 3, part, resume=True, simulator="kinematic", progress=False, use_reachability=False)
     assert part.read_text() == full.read_text()
 
 

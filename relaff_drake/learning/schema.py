@@ -12,6 +12,8 @@ Columns (table frame, centimetres; "secondary minus main" for distances):
     displX_main, displY_main, displX_sec, displY_sec              perceived (empty if not executed
                                                                   or an object was not perceived)
     displX_main_true, displY_main_true, displX_sec_true, displY_sec_true   (empty if not executed)
+    exec_note                     what the executor reported besides success (a force stop, a
+                                  stroke cut short by reach, no IK solution), else empty
 
 A row that breaks this is refused with the file, the line and the column named.
 """
@@ -37,6 +39,7 @@ COLUMNS = (
     "in_action_space",
     "displX_main", "displY_main", "displX_sec", "displY_sec",
     "displX_main_true", "displY_main_true", "displX_sec_true", "displY_sec_true",
+    "exec_note",
 )
 # Numeric columns that may be empty, and when.
 _PERCEIVED = ("distX", "distY", "displX_main", "displY_main", "displX_sec", "displY_sec")
@@ -80,6 +83,7 @@ class ExplorationRow:
     displY_main_true: float | None = None
     displX_sec_true: float | None = None
     displY_sec_true: float | None = None
+    exec_note: str = ""
 
     @property
     def config(self) -> tuple[str, float, str, str, str]:
@@ -168,7 +172,8 @@ def parse_row(raw: dict[str, str], where: str) -> ExplorationRow:
         "seed": _parse_int(v["seed"], where, "seed"),
         "in_action_space": ran,
     }
-    for c in ("main_id", "main_model", "main_shape", "sec_id", "sec_model", "sec_shape", "action", "arm"):
+    for c in ("main_id", "main_model", "main_shape", "sec_id", "sec_model", "sec_shape", "action", "arm",
+              "exec_note"):
         kw[c] = v[c]
     for c in _REQUIRED_FLOATS:
         kw[c] = _parse_float(v[c], where, c, optional=False)
