@@ -1,12 +1,10 @@
 """Goal predicates and the scene-list generator of `relaff scenes`."""
 
-import json
 from pathlib import Path
 
 import pytest
 
 from relaff_drake.cli import main
-from relaff_drake.errors import UserError
 from relaff_drake.evaluation.goals import Placed, goal_holds
 from relaff_drake.evaluation.scenegen import (
     WORKSPACE_X_CM, WORKSPACE_Y_CM, GenerationSpec, estimate_actions, generate_scenes,

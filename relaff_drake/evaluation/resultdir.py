@@ -17,7 +17,6 @@ from pathlib import Path
 from relaff_drake.errors import UserError
 from relaff_drake.evaluation.figures import figure13
 from relaff_drake.evaluation.records import read_records
-from relaff_drake.evaluation.provenance import machine_info, record_command  # noqa: F401 (re-exported)
 from relaff_drake.evaluation.runner import EPISODES_FILE, RUN_FILE
 from relaff_drake.evaluation.summary import summarize
 from relaff_drake.evaluation.tables import cells_table, table8

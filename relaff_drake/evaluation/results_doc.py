@@ -9,7 +9,8 @@ from pathlib import Path
 from relaff_drake.errors import UserError
 from relaff_drake.evaluation.faults import Faults
 from relaff_drake.evaluation.figures import faults_figure, figure13
-from relaff_drake.evaluation.resultdir import ResultDir, load_result_dir, machine_info
+from relaff_drake.evaluation.provenance import machine_info
+from relaff_drake.evaluation.resultdir import ResultDir, load_result_dir
 from relaff_drake.evaluation.tables import cells_table, objects_label, table8
 
 
