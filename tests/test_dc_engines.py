@@ -4,6 +4,7 @@ by likelihood weighting matches closed-form posteriors."""
 import numpy as np
 import pytest
 
+from relaff_drake.dc.query import estimate
 from relaff_drake.dc import (DCError, PredicateRegistry, Program, ReferenceEngine, VectorEngine, VectorizeError,
                              expectation, probability)
 
@@ -52,9 +53,9 @@ CASES = [
 @pytest.mark.parametrize("text,query,evidence,actions", CASES, ids=[f"case{i}" for i in range(len(CASES))])
 def test_engines_agree(text, query, evidence, actions):
     p = Program.from_text(text)
-    nv, nr = 40_000, 1200
-    pv = probability(VectorEngine(p), query, evidence, n=nv, seed=11, actions=actions)
-    pr = probability(ReferenceEngine(p), query, evidence, n=nr, seed=12, actions=actions)
+    pv, nv = estimate(VectorEngine(p), query, evidence, n=40_000, seed=11, actions=actions)
+    pr, nr = estimate(ReferenceEngine(p), query, evidence, n=1200, seed=12, actions=actions)
+    # binomial standard error with the effective sample sizes of the likelihood weights
     sd = np.sqrt(max(pv * (1 - pv), 0.01) * (1 / nv + 1 / nr))
     assert abs(pv - pr) < 4.5 * sd, (pv, pr)
 

@@ -95,12 +95,18 @@ def probability(engine, body, evidence=None, n: int = 10000, seed: int = 0, acti
     Returns:
         the weighted fraction of samples in which the body holds.
     """
+    return estimate(engine, body, evidence, n, seed, actions)[0]
+
+
+def estimate(engine, body, evidence=None, n: int = 10000, seed: int = 0, actions=()) -> tuple[float, float]:
+    """(probability, effective sample size) of ``body``; see ``probability``. The effective sample
+    size (sum w)^2 / sum w^2 says how many samples the likelihood weights are worth."""
     body = _check_query(engine, body)
     _check_evidence(engine, evidence)
     parts, rng = _run(engine, n, seed, actions, evidence)
     ok, lw = engine.holds(parts, body, rng, evidence=evidence)
     w = _weights(parts.log_weights + lw, "probability")
-    return float(np.sum(w * ok) / np.sum(w))
+    return float(np.sum(w * ok) / np.sum(w)), float(np.sum(w) ** 2 / np.sum(w * w))
 
 
 def expectation(engine, term, evidence=None, n: int = 10000, seed: int = 0, actions=()) -> float:
