@@ -26,9 +26,11 @@ from relaff_drake.frames import world_to_table_point
 OCCLUDED_FRACTION = 0.03    # share of the fitted silhouette covered by other objects
 MERGED_AREA_RATIO = 1.35    # region area / fitted silhouette area above which it may hold two
 POOR_FIT_PX = 1.5           # robust outline residual above which no catalogue box explains it
-GOOD_FIT_PX = 1.0           # ... below which a fit needs no second start
+GOOD_COST_PX = 0.6          # outline cost (BoxFit.cost_px) of a box that explains its region:
+                            # right models score 0.2-0.4 px here, a wrong shape 0.9 px and more
 SIBLING_ITERATIONS = 3      # LM steps for the second model of a shape, from the first one's pose
 MIN_SIGMA_CM = 0.25         # the fit's own covariance ignores model and pixel-grid errors
+MAX_SIGMA_CM = 50.0         # "anywhere on the table": a degenerate fit says no more than that
 
 
 def expected_size_cm(model_name: str) -> float:
@@ -64,6 +66,7 @@ class PerceptionResult:
     size_shape: dict[str, str | None] = field(default_factory=dict)  # shape from size alone
     fits: dict[str, BoxFit] = field(default_factory=dict)
     cpu_ms: dict[str, float] = field(default_factory=dict)  # process CPU time per stage (all threads)
+    candidates: dict[str, list[tuple[str, BoxFit]]] = field(default_factory=dict)  # every model fitted
 
     def object(self, object_id: str) -> obs.ObservedObject:
         return next(o for o in self.objects if o.id == object_id)
@@ -185,7 +188,7 @@ class StereoPerceiver:
             uv = cams[eye][1].centroid()
             start = world_to_table_point(ev.camera.backproject_to_plane(uv[None], 0.04)[0])
         evidence = [ev for _, ev in eyes]
-        best = self._best_fit(evidence, (float(start[0]), float(start[1])), shape_seen)
+        best = self._best_fit(evidence, (float(start[0]), float(start[1])), shape_seen, result.candidates.setdefault(oid, []))
         if best is None:
             return obs.ObservedObject(oid, shape_seen, None, None, size_cm=size,
                                       flags=tuple(dict.fromkeys(flags + [obs.FLAG_MISSING])))
@@ -214,48 +217,53 @@ class StereoPerceiver:
             flags.append(obs.FLAG_POOR_FIT)
         flags = tuple(dict.fromkeys(flags))
 
-        sigma = max(float(np.sqrt(np.max(np.linalg.eigvalsh(fit.cov_xy_cm2)))), MIN_SIGMA_CM)
+        sigma = float(np.sqrt(np.max(np.linalg.eigvalsh(fit.cov_xy_cm2))))
+        sigma = min(max(sigma, MIN_SIGMA_CM) if np.isfinite(sigma) else MAX_SIGMA_CM, MAX_SIGMA_CM)
         for flag, factor in ((obs.FLAG_OCCLUDED, 3.0), (obs.FLAG_BORDER, 4.0), (obs.FLAG_ONE_EYE, 2.0),
                              (obs.FLAG_MERGED, 10.0), (obs.FLAG_POOR_FIT, 3.0)):
             if flag in flags:
-                sigma *= factor
+                sigma = min(sigma * factor, MAX_SIGMA_CM)
         dims = CATALOGUE[model_name].size_cm
         return obs.ObservedObject(
             oid, CATALOGUE[model_name].shape, fit.x, fit.y, fit.yaw_deg, size,
             landmarks(fit.x, fit.y, fit.yaw_deg, dims[0], dims[1]), flags, sigma, model_name)
 
-    def _best_fit(self, evidence, xy0, shape_seen) -> tuple[str, BoxFit] | None:
-        """Fit the catalogue models of the shape seen (all models when that fails) and keep the best.
+    def _best_fit(self, evidence, xy0, shape_seen, tried: list) -> tuple[str, BoxFit] | None:
+        """Fit the catalogue models of the shape seen; when none explains the outline well, fit
+        the other shapes' models too; keep the model with the lowest outline cost.
 
-        The first model starts at the triangulated centroid; the others of the same shape start
-        from its result (they differ by a centimetre or less).
+        A model whose sibling (same shape, a centimetre longer or shorter) already fits well starts
+        at the sibling's pose and needs a few steps; otherwise it starts at the triangulated
+        centroid with yaw 0 (the fit converges for |yaw| up to ~45 degrees) and, if that fit is
+        poor, again from a quarter turn.
         """
+        def fit_model(name, good_sibling):
+            dims = CATALOGUE[name].size_cm
+            if good_sibling is not None:
+                return fit_box(evidence, dims, (good_sibling.x, good_sibling.y, good_sibling.yaw_deg),
+                               iterations=SIBLING_ITERATIONS)
+            f = fit_box(evidence, dims, (xy0[0], xy0[1], 0.0))
+            if f is None or f.cost_px > GOOD_COST_PX:
+                g = fit_box(evidence, dims, (xy0[0], xy0[1], 90.0))
+                if g is not None and (f is None or g.cost_px < f.cost_px):
+                    f = g
+            return f
+
         def fits_of(shapes):
             out = []
             for name, m in CATALOGUE.items():
                 if m.shape not in shapes:
                     continue
-                same = [f for n, f in out if CATALOGUE[n].shape == m.shape]
-                if same:
-                    # A sibling (a centimetre longer or shorter) starts at the first model's pose
-                    # and needs only a few steps from there.
-                    f = fit_box(evidence, m.size_cm, (same[0].x, same[0].y, same[0].yaw_deg),
-                                iterations=SIBLING_ITERATIONS)
-                else:
-                    # From yaw 0 the fit converges for |yaw| up to ~45 degrees; a box turned
-                    # further is found from a quarter turn.
-                    f = fit_box(evidence, m.size_cm, (xy0[0], xy0[1], 0.0))
-                    if f is None or f.rms_px > GOOD_FIT_PX:
-                        g = fit_box(evidence, m.size_cm, (xy0[0], xy0[1], 90.0))
-                        if g is not None and (f is None or g.cost_px < f.cost_px):
-                            f = g
+                good = [f for n, f in out if CATALOGUE[n].shape == m.shape and f.cost_px <= GOOD_COST_PX]
+                f = fit_model(name, good[0] if good else None)
                 if f is not None:
                     out.append((name, f))
             return out
 
         fits = fits_of({shape_seen}) if shape_seen else []
-        if not fits or min(f.rms_px for _, f in fits) > POOR_FIT_PX:
+        if not fits or min(f.cost_px for _, f in fits) > GOOD_COST_PX:
             fits += fits_of(set(SHAPES) - {shape_seen})
+        tried.extend(fits)
         if not fits:
             return None
         return min(fits, key=lambda nf: nf[1].cost_px)
