@@ -9,7 +9,8 @@ An episode function is ``fn(scene, goal, options) -> dict`` and returns at least
     perception_ok  bool    every perceived centre and size was within ±2 cm of the truth
     plan_seconds   [float] wall time of each planning step
 
-and may add ``motor_ok_steps`` / ``perception_ok_steps`` (a bool per action / per perception
+(`relaff_drake.evaluation.criteria` computes both criteria from the ground truth), and may add
+``motor_ok_steps`` / ``perception_ok_steps`` (a bool per action / per perception
 snapshot, for the "per action execution" row of Table 8) and any other JSON values (kept as they
 are). The harness adds who the episode was and how it ended:
 
