@@ -26,7 +26,7 @@ class Atom:
 
     def __str__(self) -> str:
         n = self.name
-        if n and (n[0].islower() and n.replace("_", "a").isalnum()) or n == "[]":
+        if n == "[]" or (n[:1].islower() and n.replace("_", "a").isalnum()):
             return n
         return "'" + n.replace("'", "\\'") + "'"
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from relaff_drake.dc import builtins as bi
-from relaff_drake.dc.check import analyse
+from relaff_drake.dc.check import analyse, walk
 from relaff_drake.dc.errors import DCError, VectorizeError
 from relaff_drake.dc.parser import parse_single, parse_term
 from relaff_drake.dc.program import Program, literal_time
@@ -464,7 +464,7 @@ class Compiler:
             raise VectorizeError(f"{where}: {term.functor}/{len(term.args)} is called with a random value "
                                  "as argument; the vectorised engine needs it ground")
         if builtin and goal.functor == "findall":
-            for _k, t, time, _n in __import__("relaff_drake.dc.check", fromlist=["walk"]).walk(goal.args[1]):
+            for _k, t, time, _n in walk(goal.args[1]):
                 k = functor_key(t) if isinstance(t, (Atom, Struct)) else None
                 if time is not None or (k not in self.an.pure_static and k not in _PURE_BUILTINS):
                     raise VectorizeError(f"{where}: findall over {t} collects a different list in each particle; "
@@ -695,8 +695,6 @@ class Compiler:
             if d is not None:
                 total = self.fn(np.where, [d, total, -np.inf]) if d is not False else -np.inf
             self.logw.append(total)
-        if isinstance(val, Reg) or kind == "num":
-            pass
         return (d, val)
 
     def _const_value(self, v, kind):
