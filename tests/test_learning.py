@@ -160,3 +160,15 @@ def test_learn_command_writes_a_program(tmp_path, capsys):
     assert "action(tap(M, left, 10))" in out.read_text()
     assert main(["learn", str(tmp_path / "missing.csv")]) == 2
     assert "cannot read" in capsys.readouterr().err
+
+
+def test_one_mislabelled_sample_does_not_stretch_the_region():
+    from dataclasses import replace
+
+    rows = synthetic_rows(TAP10, 300, seed=21)
+    far = next(i for i, r in enumerate(rows) if r.distY_true < -13 and r.displX_sec_true == 0)
+    clean = learn(rows, truth=True).actions[("tap", 10.0, "right")].pairs[("sprism", "sprism")].region
+    rows[far] = replace(rows[far], displX_sec_true=2.0)  # perception noise above the moved threshold
+    noisy = learn(rows, truth=True).actions[("tap", 10.0, "right")].pairs[("sprism", "sprism")].region
+    assert noisy.dy == pytest.approx(clean.dy, abs=0.5) and noisy.dx == pytest.approx(clean.dx, abs=0.5)
+    assert noisy.dy[0] > -10

@@ -33,10 +33,6 @@ from relaff_drake.learning.schema import ExplorationRow
 
 # The secondary "moved" (the label the region is learned from) when its displacement exceeds this.
 DEFAULT_MOVED_CM = 1.5
-# The most a learned region face is pushed out beyond the outermost moved sample: along the stroke
-# in cm, across it as a fraction of the overlap width.
-CAP_U_CM = 2.0
-CAP_V = 0.25
 
 OWN = "own data"
 POOL_SEC = "pooled over secondary shapes"
@@ -147,7 +143,7 @@ def _learn_region(kind: str, param: float, main: str, sec: str, levels) -> Regio
     for source, pool in levels:
         u, v = _uv(kind, pool)
         moved = np.array([s.moved for s in pool], bool)
-        box = rg.learn_box(u, v, moved, CAP_U_CM, CAP_V)
+        box = rg.learn_box(u, v, moved, rg.prior_box(param))
         if box is not None:
             used = pool
             break

@@ -1,10 +1,10 @@
 """The interaction region approx_ok: where the secondary object moves at all, as a box.
 
 The paper writes it as box bounds on distX/distY (``DX > 4, DX < 14, DY > -8, DY < 8``). We learn
-the box in the geometry-normalised coordinates (u, v) of geometry.py: the tightest box around the
-samples where the secondary moved, each face then pushed out half-way to the nearest sample beyond it
-where the secondary stayed (a maximum-margin box), by at most a cap; a face with no such sample
-beyond it is pushed out by the cap. Where data is too scarce, the prior box is pure geometry.
+the box in the geometry-normalised coordinates (u, v) of geometry.py, as the box with the best
+training accuracy, starting from the geometric prior (the contact geometry: the paper's own
+bounds for two small prisms) and keeping it wherever the data does not say otherwise. Where data
+is too scarce, the box is the prior.
 """
 
 from __future__ import annotations
@@ -40,35 +40,62 @@ def prior_box(distance_cm: float) -> Box:
     return Box(0.0, float(distance_cm), -1.0, 1.0)
 
 
-def learn_box(u: np.ndarray, v: np.ndarray, moved: np.ndarray, cap_u: float, cap_v: float) -> Box | None:
-    """The maximum-margin box around the moved samples; None if there are too few samples.
+def learn_box(u: np.ndarray, v: np.ndarray, moved: np.ndarray, prior: Box) -> Box | None:
+    """The box that classifies the samples best, found by coordinate ascent from the prior.
+
+    Each face in turn moves to the candidate position (half-way between neighbouring samples, or
+    the prior's face) with the highest training accuracy, the others held; among equally good
+    positions the one nearest the prior's face wins, so where the data is silent the geometry
+    stands, and where samples constrain a face it sits half-way between the last moved and the
+    first still sample (maximum margin). Maximising accuracy rather than wrapping every moved
+    sample keeps one mislabelled sample (perception noise above the moved threshold) from
+    stretching the box.
 
     Args:
         u, v: normalised coordinates of the secondary (N,).
         moved: (N,) bool, the secondary moved.
-        cap_u, cap_v: the most a face is pushed out beyond the outermost moved sample.
+        prior: the geometric prior box (prior_box), the starting point and tie-breaker.
+    Returns:
+        The box, or None when there are too few samples (MIN_MOVED, MIN_ROWS) to learn one.
     """
     u, v, moved = np.asarray(u, float), np.asarray(v, float), np.asarray(moved, bool)
     if moved.sum() < MIN_MOVED or len(u) < MIN_ROWS:
         return None
-    lo_u, hi_u = u[moved].min(), u[moved].max()
-    lo_v, hi_v = v[moved].min(), v[moved].max()
-    still = ~moved
-    # Samples that stayed and lie level with the box (within the cap of it) along the other axis: a
-    # face stops half-way to them. Using the capped range also keeps a sample off a corner outside.
-    in_v = still & (v > lo_v - cap_v) & (v < hi_v + cap_v)
-    in_u = still & (u > lo_u - cap_u) & (u < hi_u + cap_u)
+    faces = [prior.u_lo, prior.u_hi, prior.v_lo, prior.v_hi]
+    prior_faces = list(faces)
+    cands = []
+    for x in (u, u, v, v):
+        xs = np.unique(x)
+        cands.append(np.concatenate([(xs[1:] + xs[:-1]) / 2.0, [xs[0] - 1.0, xs[-1] + 1.0]]))
 
-    def push_out(face: float, beyond: np.ndarray, sign: float, cap: float) -> float:
-        gaps = sign * (beyond - face)
-        gaps = gaps[gaps > 0]
-        margin = min(cap, gaps.min() / 2.0) if len(gaps) else cap
-        return face + sign * margin
+    def inside(f):
+        return (u > f[0]) & (u < f[1]) & (v > f[2]) & (v < f[3])
 
-    return Box(
-        push_out(lo_u, u[in_v], -1.0, cap_u), push_out(hi_u, u[in_v], +1.0, cap_u),
-        push_out(lo_v, v[in_u], -1.0, cap_v), push_out(hi_v, v[in_u], +1.0, cap_v),
-    )
+    for _ in range(20):
+        changed = False
+        for k in range(4):
+            c = np.concatenate([cands[k], [prior_faces[k]]])
+            x = u if k < 2 else v
+            lo, hi = (k // 2) * 2, (k // 2) * 2 + 1
+            other = faces.copy()
+            # Inside on the other axis, independent of this face:
+            other[k] = -np.inf if k in (0, 2) else np.inf
+            base = inside(other)
+            if k in (0, 2):
+                c = c[c < faces[hi]]
+                ins = base[:, None] & (x[:, None] > c[None, :])
+            else:
+                c = c[c > faces[lo]]
+                ins = base[:, None] & (x[:, None] < c[None, :])
+            acc = (ins == moved[:, None]).mean(axis=0)
+            best = np.flatnonzero(acc >= acc.max() - 1e-12)
+            pick = c[best[np.argmin(np.abs(c[best] - prior_faces[k]))]]
+            if pick != faces[k]:
+                faces[k] = float(pick)
+                changed = True
+        if not changed:
+            break
+    return Box(*faces)
 
 
 def accuracy(box: Box, u: np.ndarray, v: np.ndarray, moved: np.ndarray) -> float:
