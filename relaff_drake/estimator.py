@@ -1,0 +1,284 @@
+"""The affordance state estimator: the DC particle filter of the paper's section 2.2. Knows no Drake.
+
+The belief is a set of particles over the objects' coordinates (``coordX(O):t``, ``coordY(O):t``,
+table frame, cm) held in a ``relaff_drake.dc.ParticleSet`` of a ``VectorEngine`` that runs the
+affordance program (the state transition plus the learned clauses). One step of the filter:
+
+1. predict: every particle moves by the program's transition model given the executed action
+   (``engine.step``), so the particles are samples of P(x_t | z_1:t-1, a_1:t);
+2. check the effect (the paper's "motor skills success", section 6.3): is each observed object
+   where the model said it could be?  The observation's density under the predictive distribution
+   (the particles convolved with the perception noise) is compared with the densities of samples
+   drawn from that same distribution; the fraction of samples that are less likely than the
+   observation is a p-value, and the effect counts as predicted when it is >= ``alpha``;
+3. weight: Gaussian perception likelihood N(z; x, sigma^2 I) with each ObservedObject's sigma_cm.
+   An object not seen (missed detection) adds nothing: it keeps its prediction. An object whose
+   effect the model did not predict is re-initialised around its observation instead (the model's
+   particles hold no mass there; weighting by it would collapse the set onto one particle);
+4. resample (systematic) and jitter the coordinates by a small kernel (a regularised particle
+   filter: without it, objects that did not move keep only a handful of distinct values).
+
+The likelihood is computed here in numpy rather than as DC observation clauses because each
+snapshot brings its own sigma per object; the transition is the program's own. All randomness comes
+from the generator seeded at construction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from relaff_drake.dc import ParticleSet, VectorEngine
+from relaff_drake.errors import UserError
+from relaff_drake.observation import ObservedObject
+
+DEFAULT_PARTICLES = 1000
+# An effect is "predicted" when the observation is at least this likely under the predictive
+# distribution, as a p-value (1% of the predictive samples are less likely than it).
+DEFAULT_ALPHA = 0.01
+# Samples drawn from the predictive distribution to compute that p-value.
+PVALUE_SAMPLES = 400
+# The smallest perception sigma the filter accepts (cm): a perfect observation (truth perception)
+# would make every weight but one zero.
+MIN_SIGMA_CM = 0.2
+
+
+@dataclass(frozen=True)
+class ObjectEstimate:
+    """One object's belief: mean (cm), 2x2 covariance (cm^2) and what was last seen of it."""
+
+    id: str
+    mean: tuple[float, float]
+    cov: np.ndarray
+    seen: bool  # observed in the latest snapshot
+    last_observation: ObservedObject | None
+    effect_pvalue: float | None = None  # None: no action before this update, or not seen
+
+    def to_dict(self) -> dict:
+        return {"id": self.id, "x": round(self.mean[0], 2), "y": round(self.mean[1], 2),
+                "std_x": round(float(np.sqrt(self.cov[0, 0])), 3), "std_y": round(float(np.sqrt(self.cov[1, 1])), 3),
+                "seen": self.seen,
+                "effect_pvalue": None if self.effect_pvalue is None else round(self.effect_pvalue, 4)}
+
+
+@dataclass(frozen=True)
+class Belief:
+    """What the estimator believes after an update.
+
+    Attributes:
+        particles: the resampled ParticleSet (equal weights) of the engine the filter runs on; the
+            planner starts its episodes from these.
+        objects: {id: ObjectEstimate} in the scene's order.
+        step: how many actions have been folded in (0 after the first snapshot).
+        action: the action folded in by this update (None for the first snapshot).
+        effect_predicted: every seen object's effect had p-value >= alpha (None on the first snapshot).
+        ess: the effective sample size of the weights before resampling.
+        update_id: a counter that grows with every update (systems use it to see a new belief).
+        command_id: the executor command whose effect this belief includes (-1: none).
+    """
+
+    particles: ParticleSet
+    objects: dict[str, ObjectEstimate]
+    step: int
+    action: str | None
+    effect_predicted: bool | None
+    ess: float
+    update_id: int = 0
+    command_id: int = -1
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    def mean(self, object_id: str) -> tuple[float, float]:
+        return self.objects[object_id].mean
+
+    def to_dict(self) -> dict:
+        return {"step": self.step, "action": self.action, "effect_predicted": self.effect_predicted,
+                "ess": round(self.ess, 1), "objects": [o.to_dict() for o in self.objects.values()],
+                "notes": list(self.notes)}
+
+
+def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Indices of a systematic resample of normalised ``weights`` (one uniform draw, N strata)."""
+    n = len(weights)
+    positions = (rng.random() + np.arange(n)) / n
+    cumulative = np.cumsum(weights)
+    cumulative[-1] = 1.0  # guard against round-off leaving the last stratum out
+    return np.searchsorted(cumulative, positions, side="right").clip(0, n - 1)
+
+
+def predictive_pvalue(samples: np.ndarray, weights: np.ndarray, z: np.ndarray, sigma: float,
+                      rng: np.random.Generator, m: int = PVALUE_SAMPLES) -> float:
+    """How typical observation ``z`` is of the mixture sum_i w_i N(samples_i, sigma^2 I).
+
+    Args:
+        samples: (N, 2) predicted positions; weights: (N,) normalised.
+        z: (2,) the observation; sigma: the observation's standard deviation (cm).
+        rng: the generator; m: how many samples of the mixture to compare with.
+    Returns:
+        The fraction of ``m`` mixture samples whose density is at most the observation's (a p-value:
+        small when the observation lies where the model put almost no mass).
+    """
+    idx = rng.choice(len(samples), size=m, p=weights)
+    draws = samples[idx] + rng.normal(0.0, sigma, (m, 2))
+
+    def log_density(points):
+        d2 = ((points[:, None, :] - samples[None, :, :]) ** 2).sum(-1)  # (P, N)
+        a = -0.5 * d2 / sigma**2 + np.log(np.maximum(weights, 1e-300))[None, :]
+        top = a.max(axis=1, keepdims=True)
+        return (top + np.log(np.exp(a - top).sum(axis=1, keepdims=True)))[:, 0]
+
+    return float(np.mean(log_density(draws) <= log_density(z[None, :])[0]))
+
+
+class ParticleFilter:
+    """The DC particle filter over the objects' coordinates.
+
+    Args:
+        engine: a VectorEngine over the affordance program with the scene's object/shape facts and
+            state variables coordX(O):t / coordY(O):t for every object; its ``actions`` include the
+            actions that will be executed (others are added on first use).
+        object_ids: the objects tracked (all must be state variables of the engine).
+        n_particles: N.
+        seed: every random number of the filter comes from this.
+        alpha: the p-value below which an observed effect counts as not predicted.
+    """
+
+    def __init__(self, engine: VectorEngine, object_ids, n_particles: int = DEFAULT_PARTICLES,
+                 seed: int = 0, alpha: float = DEFAULT_ALPHA):
+        if n_particles < 2:
+            raise UserError(f"the particle filter needs at least 2 particles, got {n_particles}")
+        self.engine = engine
+        self.ids = list(object_ids)
+        self.n = int(n_particles)
+        self.alpha = float(alpha)
+        self.rng = np.random.default_rng(seed)
+        # Rows of coordX / coordY per object: the filter reads and writes the engine's particle arrays.
+        self._rows = {}
+        for oid in self.ids:
+            rows = []
+            for axis in ("coordX", "coordY"):
+                key = ("c", _ground(f"{axis}({oid})"))
+                if key not in engine.state_index:
+                    raise UserError(f"the affordance program has no state variable {axis}({oid}):t "
+                                    f"(its state: {', '.join(engine.state_text())})")
+                rows.append(engine.state_index[key])
+            self._rows[oid] = tuple(rows)
+        self.belief: Belief | None = None
+        self._updates = 0
+
+    # ---- the filter --------------------------------------------------------------------------------
+    def initialize(self, observations: list[ObservedObject], command_id: int = -1) -> Belief:
+        """The first belief: particles spread around the first snapshot with each object's sigma.
+
+        Raises:
+            UserError: an object was not seen (the filter has no position to start it from).
+        """
+        obs = self._by_id(observations)
+        unseen = [oid for oid in self.ids if oid not in obs]
+        if unseen:
+            raise UserError(f"the first perception snapshot did not see {', '.join(unseen)}: the state "
+                            "estimator needs a first sighting of every object to start its belief")
+        ps = self.engine.prior(self.n, self.rng)
+        value = ps.value.copy()
+        for oid, o in obs.items():
+            s = _sigma(o)
+            rx, ry = self._rows[oid]
+            value[rx] = o.x + self.rng.normal(0.0, s, self.n)
+            value[ry] = o.y + self.rng.normal(0.0, s, self.n)
+        ps = ParticleSet(ps.t, value, ps.defined, np.zeros(self.n))
+        return self._publish(ps, obs, {}, None, None, float(self.n), command_id, ())
+
+    def predict(self, action: str) -> ParticleSet:
+        """Particles after ``action`` under the transition model (not yet weighted)."""
+        if self.belief is None:
+            raise RuntimeError("ParticleFilter.predict before initialize")
+        return self.engine.step(self.belief.particles, str(action), self.rng)
+
+    def update(self, action: str, observations: list[ObservedObject], command_id: int = -1) -> Belief:
+        """Fold one executed action and the snapshot taken after it into the belief.
+
+        Args:
+            action: the action executed since the last update, e.g. "tap(o1,right,10)".
+            observations: the snapshot after it (missing objects: ObservedObject.missing or absent).
+            command_id: the executor command this action was (carried into the Belief).
+        Returns:
+            The new Belief (also kept as ``self.belief``).
+        """
+        ps = self.predict(action)
+        obs = self._by_id(observations)
+        uniform = np.full(self.n, 1.0 / self.n)
+        value = ps.value.copy()
+        logw = np.zeros(self.n)
+        pvalues, notes = {}, []
+        for oid, o in obs.items():
+            s = _sigma(o)
+            rx, ry = self._rows[oid]
+            pred = np.column_stack([value[rx], value[ry]])
+            z = np.array([o.x, o.y])
+            pvalues[oid] = predictive_pvalue(pred, uniform, z, s, self.rng)
+            if pvalues[oid] < self.alpha:
+                # Not an effect the model predicts: follow the perception for this object.
+                value[rx] = o.x + self.rng.normal(0.0, s, self.n)
+                value[ry] = o.y + self.rng.normal(0.0, s, self.n)
+                notes.append(f"{oid}: observed at ({o.x:.1f}, {o.y:.1f}), which the model did not predict "
+                             f"after {action} (p = {pvalues[oid]:.3f}); belief reset to the observation")
+                continue
+            logw += -0.5 * ((pred - z) ** 2).sum(axis=1) / s**2
+        w = np.exp(logw - logw.max())
+        w /= w.sum()
+        ess = float(1.0 / np.sum(w**2))
+        idx = systematic_resample(w, self.rng)
+        ps = ParticleSet(ps.t, value[:, idx], ps.defined[:, idx], np.zeros(self.n))
+        self._jitter(ps)
+        missed = [oid for oid in self.ids if oid not in obs]
+        if missed:
+            notes.append(f"not seen: {', '.join(missed)} (kept at the prediction)")
+        effect_ok = all(p >= self.alpha for p in pvalues.values())
+        return self._publish(ps, obs, pvalues, str(action), effect_ok, ess, command_id, tuple(notes))
+
+    # ---- helpers -----------------------------------------------------------------------------------
+    def _by_id(self, observations) -> dict[str, ObservedObject]:
+        out = {}
+        for o in observations:
+            if o.id not in self._rows:
+                raise UserError(f"perception reported object {o.id!r}, which the estimator does not track "
+                                f"(tracked: {', '.join(self.ids)})")
+            if o.detected:
+                out[o.id] = o
+        return out
+
+    def _jitter(self, ps: ParticleSet) -> None:
+        """Regularisation after resampling: Gaussian kernel of Silverman's width on each coordinate."""
+        h = (4.0 / (self.n * 4.0)) ** (1.0 / 6.0)  # d = 2 per object
+        for rows in self._rows.values():
+            for r in rows:
+                std = float(ps.value[r].std())
+                if std > 0:
+                    ps.value[r] += self.rng.normal(0.0, h * std, self.n)
+
+    def _publish(self, ps, obs, pvalues, action, effect_ok, ess, command_id, notes) -> Belief:
+        previous = self.belief.objects if self.belief is not None else {}
+        objects = {}
+        for oid in self.ids:
+            rx, ry = self._rows[oid]
+            xy = np.vstack([ps.value[rx], ps.value[ry]])
+            last = obs.get(oid) or (previous[oid].last_observation if oid in previous else None)
+            objects[oid] = ObjectEstimate(oid, (float(xy[0].mean()), float(xy[1].mean())), np.cov(xy),
+                                          oid in obs, last, pvalues.get(oid))
+        step = 0 if self.belief is None or action is None else self.belief.step + 1
+        self._updates += 1
+        self.belief = Belief(ps, objects, step, action, effect_ok, ess, self._updates, command_id, notes)
+        return self.belief
+
+
+def _ground(text: str):
+    from relaff_drake.dc.parser import parse_single
+
+    return parse_single(text, "state variable")
+
+
+def _sigma(o: ObservedObject) -> float:
+    s = float(o.sigma_cm)
+    if not np.isfinite(s):
+        raise UserError(f"observation of {o.id!r} has no finite sigma_cm; the estimator cannot weight it")
+    return max(s, MIN_SIGMA_CM)
