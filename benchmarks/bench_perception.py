@@ -1,6 +1,7 @@
 """Benchmark of stereo perception (issue 3) over random scenes rendered by the camera rig.
 
-    .venv/bin/python benchmarks/bench_perception.py [--scenes 200] [--seed 0] [--json out.json]
+    .venv/bin/python benchmarks/bench_perception.py [--scenes 200] [--seed 0] [--noise 0] [--repeat 1]
+                                                    [--json out.json]
 
 Scenes hold 2-6 catalogue objects at random valid poses (relaff_drake/scene.py validates them):
 most in the paper's workspace (x in [-30, 30], y in [20, 60] cm, yaw in [-25, 25] degrees), one in
@@ -114,6 +115,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scenes", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", help="write the per-object records here")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="perceive each frame this many times and keep the fastest (a shared machine)")
     ap.add_argument("--noise", type=float, default=0.0,
                     help="add Gaussian noise of this standard deviation (grey levels) to both images")
     args = ap.parse_args(argv)
@@ -132,9 +135,10 @@ def main(argv=None) -> int:
             left, right = (np.clip(im + noise_rng.normal(0, args.noise, im.shape), 0, 255).astype(np.uint8)
                            for im in (left, right))
         perceiver = StereoPerceiver(images.rig, {o.id: o.color for o in scene.objects})
-        result = perceiver.perceive(left, right)
-        timings.append(result.timings_ms)
-        cpu.append(result.cpu_ms)
+        runs = [perceiver.perceive(left, right) for _ in range(max(1, args.repeat))]
+        result = runs[0]
+        timings.append(min((r.timings_ms for r in runs), key=lambda t: t["total"]))
+        cpu.append(min((r.cpu_ms for r in runs), key=lambda t: t["total"]))
         for o in scene.objects:
             seen = result.object(o.id)
             cat, covered = true_category(o, images)
@@ -154,7 +158,7 @@ def main(argv=None) -> int:
             print(f"  {k + 1}/{args.scenes} scenes", file=sys.stderr)
 
     print(f"# stereo perception: {args.scenes} scenes (seed {args.seed}), {len(records)} objects, "
-          f"640 x 480, camera rig, image noise sigma {args.noise:g}\n")
+          f"640 x 480, camera rig, image noise sigma {args.noise:g}, times: fastest of {args.repeat}\n")
     print("| objects | n | centre err median cm | p95 cm | within 2 cm | mean dx, dy cm | "
           "centroid err median (paper) | shape right | flagged | missing |")
     print("|---|---|---|---|---|---|---|---|---|---|")

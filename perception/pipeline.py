@@ -4,6 +4,11 @@ Stages (each timed): segmentation of every object's colour in both eyes; the den
 (StereoSGBM); the region centroids and their triangulation (the paper's location, kept as the fit's
 starting point and for comparison); per object the paper's size, the shape that follows, a
 table-plane box fit for the centre, landmarks and flags.
+
+The shape: the paper's size gives the first guess, and the catalogue boxes of that shape are fitted
+to the outlines. The disparity of plain paint is noisy (the size's error reaches 5 cm now and then),
+so when no box of that shape explains the outline, the other shapes' boxes are fitted too and the
+best-fitting box decides. The reported shape is that box's.
 """
 
 from __future__ import annotations
