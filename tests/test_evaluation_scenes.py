@@ -137,3 +137,20 @@ def test_dc_goal_clauses_agree_with_the_python_predicates(paper_list):
             for engine in engines:
                 p = probability(engine(program), "goal:t", n=1, seed=0)
                 assert (p == 1.0) == goal_holds(goal, scene), (scene.name or scene.source, goal, engine.__name__, p)
+
+
+def test_a_reach_filter_keeps_only_scenes_it_accepts():
+    spec = GenerationSpec(goals=(2, 4), objects=(3,), configs=4, seed=8)
+    reach = lambda o: o.x < 10 and o.y < 50  # noqa: E731  (a stand-in for the arms' action spaces)
+    made = generate_scenes(spec, reach)
+    assert all(reach(o) for s, _ in made for o in s.objects)
+    assert [s.to_dict() for s, _ in made] != [s.to_dict() for s, _ in generate_scenes(spec)]
+
+
+def test_relaff_scenes_reachable_uses_the_ik_maps_or_says_they_are_missing(tmp_path, capsys):
+    code = main(["scenes", "--goals", "1", "--objects", "2", "--configs", "2", "--reachable",
+                 "--out", str(tmp_path / "l.json")])
+    if code == 2:
+        assert "--reachable" in capsys.readouterr().err
+    else:
+        assert code == 0 and len(load_scene_list(tmp_path / "l.json")) == 2

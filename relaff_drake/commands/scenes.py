@@ -26,17 +26,19 @@ def add_arguments(parser) -> None:
     parser.add_argument("--max-actions", type=int, default=4,
                         help="action budget a person must be able to solve each scene within (default 4)")
     parser.add_argument("--shapes", default="sprism,bprism", help="shapes to draw (default sprism,bprism)")
+    parser.add_argument("--reachable", action="store_true",
+                        help="keep only scenes whose every object some arm can reach (needs the IK reachability maps)")
     parser.add_argument("--out", required=True, help="the scene list to write (JSON)")
 
 
 def run(args) -> int:
-    from relaff_drake.evaluation.scenegen import GenerationSpec, generate_scenes
+    from relaff_drake.evaluation.scenegen import GenerationSpec, arm_reach, generate_scenes
     from relaff_drake.scene import load_scene_list, save_scene_list
 
     spec = GenerationSpec(goals=_int_list(args.goals, "--goals"), objects=_int_list(args.objects, "--objects"),
                           configs=args.configs, seed=args.seed, max_actions=args.max_actions,
                           shapes=tuple(s.strip() for s in args.shapes.split(",")))
-    made = generate_scenes(spec)
+    made = generate_scenes(spec, arm_reach() if args.reachable else None)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     save_scene_list([s for s, _ in made], out)

@@ -17,13 +17,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
 from relaff_drake.catalogue import CATALOGUE, SHAPES, SHELF_Y_CM
 from relaff_drake.errors import UserError
 from relaff_drake.evaluation.goals import NEAR_CM, Placed, goal_holds
-from relaff_drake.scene import GOALS, Scene, footprint_penetration, parse_scene
+from relaff_drake.scene import GOALS, Scene, SceneObject, footprint_penetration, parse_scene
 
 # The paper's workspace (section 6.3): centres are drawn in this box (cm, table frame).
 WORKSPACE_X_CM = (-30.0, 30.0)
@@ -151,8 +152,12 @@ def _separated(scene: Scene) -> bool:
                for i, a in enumerate(objs) for b in objs[i + 1:])
 
 
-def generate_scene(goal: int, n: int, index: int, spec: GenerationSpec) -> tuple[Scene, int]:
+def generate_scene(goal: int, n: int, index: int, spec: GenerationSpec,
+                   reach: Callable[[SceneObject], bool] | None = None) -> tuple[Scene, int]:
     """One starting configuration and its idealised action count.
+
+    Args:
+        reach: when given, every object must pass it (e.g. lie in some arm's action space).
 
     Raises:
         UserError: when no acceptable configuration was found in MAX_TRIES draws.
@@ -174,7 +179,7 @@ def generate_scene(goal: int, n: int, index: int, spec: GenerationSpec) -> tuple
             scene = parse_scene(data, name)
         except UserError:
             continue  # off the table or overlapping: draw again
-        if not _separated(scene):
+        if not _separated(scene) or (reach is not None and not all(reach(o) for o in scene.objects)):
             continue
         # Rounding to 1 mm may change the goal at a boundary: recheck on the stored numbers.
         stored = [Placed(o.shape, o.x, o.y) for o in scene.objects]
@@ -187,7 +192,32 @@ def generate_scene(goal: int, n: int, index: int, spec: GenerationSpec) -> tuple
     )
 
 
-def generate_scenes(spec: GenerationSpec) -> list[tuple[Scene, int]]:
+def generate_scenes(spec: GenerationSpec, reach: Callable[[SceneObject], bool] | None = None
+                    ) -> list[tuple[Scene, int]]:
     """All scenes of ``spec`` (goal-major, then number of objects, then index) with their counts."""
-    return [generate_scene(g, n, c, spec)
+    return [generate_scene(g, n, c, spec, reach)
             for g in spec.goals for n in spec.objects for c in range(spec.configs)]
+
+
+def arm_reach() -> Callable[[SceneObject], bool]:
+    """An object passes when some arm can tap or push it the paper's shortest distance (the IK
+    reachability maps of planning/reachability.py).
+
+    Raises:
+        UserError: the maps are not built.
+    """
+    try:
+        from planning.reachability import MapsMissing, load_maps, reachable
+    except ImportError as e:
+        raise UserError(f"--reachable needs planning.reachability ({e})") from None
+    try:
+        maps = load_maps()
+    except MapsMissing as e:
+        raise UserError(f"--reachable: {e}") from None
+
+    def ok(o: SceneObject) -> bool:
+        return any(bool(reachable(arm, kind, o.x, o.y, size_cm=o.size_cm, yaw_deg=o.yaw_deg, maps=maps))
+                   for kind, arms in (("tap", ("left", "right")), ("push", ("left", "right")))
+                   for arm in arms)
+
+    return ok
