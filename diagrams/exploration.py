@@ -5,7 +5,8 @@
 1. the station simulates the action (diagrams/run_action.simulate_action) on the true scene; the
    executor plans the hand strokes with Drake's InverseKinematics, and an action with no IK
    solution is not executed: the row records it outside the action space (the paper's section
-   4.1 learns action spaces exactly so; the precomputed maps are not consulted here);
+   4.1 learns action spaces exactly so; the precomputed maps are not consulted here), and neither
+   is one whose stroke the executor cut short because the hand left the arm's reach;
 2. the eyes render the scene before and after (diagrams/camera_rig: the table, the boxes and the two
    eyes, no arms: the arms are back at home after an action) and stereo perception
    (perception/pipeline.StereoPerceiver) measures each object's centre: the perceived effects.
@@ -41,6 +42,13 @@ def simulate_episode(ep: Episode) -> Outcome:
         out = simulate_action(scene, ep.action, check_reach=False)
     except ActionUnreachable as e:
         return Outcome(False, true_before, None, seen_before, None, note=f"no IK solution: {e}")
+    cut = [n for n in out.status.notes if "cut short" in n]
+    if cut:
+        # IK failed along the stroke: the object is not in the action space of this action (the
+        # paper's definition; planning's reach maps test the start and the end of the stroke too).
+        dx, dy = out.displacement(ep.action.obj)
+        return Outcome(False, true_before, None, seen_before, None,
+                       note=f"{cut[0]} (the main object moved {dx:.1f}, {dy:.1f} cm)")
     # The station settles the boxes on the table before the action: measure from its own start.
     true_before = {k: (v[0], v[1]) for k, v in out.before.items()}
     true_after = {k: (v[0], v[1]) for k, v in out.after.items()}

@@ -172,3 +172,16 @@ def test_one_mislabelled_sample_does_not_stretch_the_region():
     noisy = learn(rows, truth=True).actions[("tap", 10.0, "right")].pairs[("sprism", "sprism")].region
     assert noisy.dy == pytest.approx(clean.dy, abs=0.5) and noisy.dx == pytest.approx(clean.dx, abs=0.5)
     assert noisy.dy[0] > -10
+
+
+def test_rows_without_a_stroke_are_left_out_unless_asked():
+    from dataclasses import replace
+
+    rows = synthetic_rows(TAP10, 100, seed=22)
+    rows[:10] = [replace(r, displX_main_true=0.0, exec_note="force stop on approach") for r in rows[:10]]
+    model = learn(rows, truth=True)
+    assert model.n_used == 90 and any("10 row(s) with a force stop" in n for n in model.notes)
+    assert model.actions[("tap", 10.0, "right")].main["sprism"][0].dist.intercept > 9.5
+    kept = learn(rows, truth=True, keep_failed=True)
+    assert kept.n_used == 100
+    assert kept.actions[("tap", 10.0, "right")].main["sprism"][0].dist.intercept < 9.5

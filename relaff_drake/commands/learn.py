@@ -17,6 +17,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", default=DEFAULT_OUT, help=f"the DC program to write (default {DEFAULT_OUT})")
     parser.add_argument("--truth", action="store_true",
                         help="fit the simulator's true effects instead of the perceived ones")
+    parser.add_argument("--keep-failed", action="store_true",
+                        help="also fit rows where the force trigger stopped the hand before the stroke")
     parser.add_argument("--moved-cm", type=float, default=None,
                         help="the secondary counts as moved (for approx_ok) above this displacement "
                              "(default 1.5 cm)")
@@ -33,7 +35,7 @@ def run(args) -> int:
     rows = read_exploration_csv(args.data)
     if not rows:
         raise UserError(f"{args.data}: no rows to learn from")
-    model = learn(rows, truth=args.truth, moved_cm=moved)
+    model = learn(rows, truth=args.truth, moved_cm=moved, keep_failed=args.keep_failed)
     if not model.actions:
         raise UserError(f"{args.data}: no executed row with every value needed (see the in_action_space "
                         "and perceived columns)")

@@ -25,6 +25,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--truth", action="store_true", help="compare with the true, not the perceived, effects")
     parser.add_argument("--moved-cm", type=float, default=1.5,
                         help="observed secondary displacement above which it counts as moved (default 1.5)")
+    parser.add_argument("--keep-failed", action="store_true",
+                        help="also rows where the force trigger stopped the hand before the stroke")
     parser.add_argument("--engine", default="auto", choices=("auto", "vectorized", "reference"))
     parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
 
@@ -41,21 +43,28 @@ def format_table(results: dict[str, dict]) -> str:
 
 def run(args) -> int:
     from relaff_drake.learning.schema import read_exploration_csv
+    from relaff_drake.learning.model import failed_execution
     from relaff_drake.learning.validation import by_action, plot, predict
 
     if args.samples < 2:
         raise UserError(f"--samples must be at least 2, got {args.samples}")
     rows = read_exploration_csv(args.heldout)
-    pred = predict(args.model, rows, args.samples, args.seed, truth=args.truth, engine=args.engine)
+    pred = predict(args.model, rows, args.samples, args.seed, truth=args.truth, engine=args.engine,
+                   keep_failed=args.keep_failed)
+    failed = sum(failed_execution(r) for r in rows)
     if not pred.rows:
         raise UserError(f"{args.heldout}: no executed, fully perceived row to validate on")
     results = by_action(pred, args.moved_cm)
     if args.json:
         print(json.dumps({"model": args.model, "heldout": args.heldout, "samples": args.samples,
+                          "failed_executions": failed, "failed_included": args.keep_failed,
                           "metrics": results}, indent=2))
     else:
         print(f"{args.model} on {len(pred.rows)} held-out actions of {args.heldout} "
               f"({'true' if args.truth else 'perceived'} effects; RMSE in cm, LL: mean log-likelihood per axis)")
+        if failed:
+            print(f"{failed} held-out row(s) had a force stop on the approach (no stroke): "
+                  f"{'included' if args.keep_failed else 'left out; --keep-failed includes them'}")
         print(format_table(results))
     if args.png:
         for path in plot(pred, args.png):

@@ -114,6 +114,12 @@ class _Sample:
     moved: bool
 
 
+def failed_execution(row: ExplorationRow) -> bool:
+    """The force trigger stopped the hand on its approach: the stroke never happened, so the row
+    says nothing about the action's effect (a motor failure; see docs/learning.md)."""
+    return "force stop on approach" in row.exec_note
+
+
 def _samples(rows: list[ExplorationRow], truth: bool, moved_cm: float) -> dict[ActionKey, list[_Sample]]:
     out: dict[ActionKey, list[_Sample]] = {}
     for r in rows:
@@ -180,13 +186,15 @@ def _fit_secondary(kind: str, main: str, sec: str, region: RegionFit, levels, ax
     return None
 
 
-def learn(rows: list[ExplorationRow], truth: bool = False, moved_cm: float = DEFAULT_MOVED_CM) -> AffordanceModel:
+def learn(rows: list[ExplorationRow], truth: bool = False, moved_cm: float = DEFAULT_MOVED_CM,
+          keep_failed: bool = False) -> AffordanceModel:
     """Fit the right-arm and two-arm model from exploration rows, then mirror the left arm.
 
     Args:
         rows: exploration rows (schema.read_exploration_csv).
         truth: fit the true effects instead of the perceived ones.
         moved_cm: the secondary counts as moved (inside the region) above this displacement.
+        keep_failed: also fit rows whose stroke never happened (failed_execution).
     Returns:
         The model, with ``notes`` on skipped rows and clauses that could not be fitted.
     """
@@ -195,6 +203,14 @@ def learn(rows: list[ExplorationRow], truth: bool = False, moved_cm: float = DEF
     if left:
         notes.append(f"{len(left)} left-arm row(s) ignored: the left arm is the mirror of the right, not fitted")
     rows = [r for r in rows if r.arm != "left"]
+    failed = [r for r in rows if failed_execution(r)]
+    if failed and not keep_failed:
+        notes.append(f"{len(failed)} row(s) with a force stop on the approach left out (the stroke never "
+                     "happened: a motor failure, not an effect of the action)")
+        rows = [r for r in rows if not failed_execution(r)]
+        n_left_out = len(failed)
+    else:
+        n_left_out = 0
     by_action = _samples(rows, truth, moved_cm)
     n_used = sum(len(v) for v in by_action.values())
     skipped = len(rows) - n_used
@@ -227,7 +243,7 @@ def learn(rows: list[ExplorationRow], truth: bool = False, moved_cm: float = DEF
                     note = "too few samples inside the region even when pooled over all shape pairs"
                 am.pairs[(m, s_)] = PairModel(reg, fx, fy, len(own), note)
         actions[am.key] = am
-    model = AffordanceModel(actions, len(rows) + len(left), n_used, truth, moved_cm, notes)
+    model = AffordanceModel(actions, len(rows) + len(left) + n_left_out, n_used, truth, moved_cm, notes)
     return mirror_left(model)
 
 

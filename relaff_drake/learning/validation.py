@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from relaff_drake.learning.model import failed_execution
 from relaff_drake.learning.schema import ExplorationRow
 from relaff_drake.scene import Scene, SceneObject
 
@@ -64,7 +65,7 @@ def make_engine(program, engine: str, action: str):
 
 
 def predict(model_path: str | Path, rows: list[ExplorationRow], n_samples: int, seed: int,
-            truth: bool = False, engine: str = "auto") -> Predictions:
+            truth: bool = False, engine: str = "auto", keep_failed: bool = False) -> Predictions:
     """Predictive samples of the four displacements for every usable row.
 
     Args:
@@ -74,13 +75,15 @@ def predict(model_path: str | Path, rows: list[ExplorationRow], n_samples: int, 
         seed: for the engine's generator.
         truth: compare with the true (not perceived) effects.
         engine: see make_engine.
+        keep_failed: also rows whose stroke never happened (model.failed_execution).
     """
     from relaff_drake.dc.parser import parse_single
     from relaff_drake.dc.program import Program
 
     base = Program.from_file(model_path)
     rng = np.random.default_rng(seed)
-    used = [r for r in rows if r.observed(truth) is not None and r.observed(False) is not None]
+    used = [r for r in rows if r.observed(truth) is not None and r.observed(False) is not None
+            and (keep_failed or not failed_execution(r))]
     samples = {e: np.zeros((len(used), n_samples)) for e in EFFECTS}
     observed = {e: np.zeros(len(used)) for e in EFFECTS}
     per_action: dict = {}
