@@ -43,12 +43,13 @@ MIN_SEGMENT_S = 0.3
 KNOT_SPACING_M = 0.02
 # IK tolerances: contact point within 2 mm; the face normal within 30 degrees of the stroke
 # direction (tilted up or down) but turned at most 8 degrees sideways (a sideways turn strikes the
-# box with a corner and spins it); fingers within 10 degrees of horizontal, so that the paddle's
-# lower edge meets a box face along a level line (a sloping edge strikes with one corner).
+# box with a corner and spins it); fingers within 10-12 degrees of level or of straight down, so
+# that the paddle's lower edge meets a box face along a level line (a sloping edge strikes with one
+# corner). The two finger modes are tried in this order.
 POSITION_TOL_M = 0.002
 NORMAL_CONE_DEG = 30.0
 NORMAL_SIDEWAYS_DEG = 5.0
-FINGER_FROM_DOWN_DEG = (80.0, 100.0)
+FINGER_MODES = {"level": (80.0, 100.0), "down": (0.0, 12.0)}  # finger axis from straight down, deg
 IK_RESTARTS = 6
 TABLE_CLEARANCE_M = 0.008
 PADDLE_CORNERS_H = [np.array([sx * R.HAND_THICKNESS_M / 2, sy * R.HAND_WIDTH_M / 2, z])
@@ -211,7 +212,8 @@ class ArmIK:
         return q
 
     def solve(self, arm: str, kind: str | None, p_WC: np.ndarray, d_W: np.ndarray | None,
-              q_seed: np.ndarray, restarts: int = IK_RESTARTS) -> np.ndarray | None:
+              q_seed: np.ndarray, restarts: int = IK_RESTARTS, finger_mode: str | None = None,
+              ) -> np.ndarray | None:
         """Joint angles putting ``arm``'s contact point at p_WC with its ``kind`` face towards d_W.
 
         The other arm keeps its angles from ``q_seed``; the solution stays close to ``q_seed``.
@@ -219,14 +221,31 @@ class ArmIK:
             arm: "left" | "right".
             kind: "tap" | "push" (which face; None with d_W None: position only, the tap point).
             p_WC: target contact point, world (m).
-            d_W: unit stroke direction the face must look along, or None.
+            d_W: unit stroke direction the face must look along, or None (position only).
             q_seed: 14 joint angles to start from (and stay near).
-            restarts: random restarts after a failed first try.
+            restarts: random restarts after a failed first try (per finger mode).
+            finger_mode: "level" | "down" (FINGER_MODES), or None to try both.
         Returns:
             14 joint angles, or None when no solution was found.
         """
-        from pydrake.multibody.inverse_kinematics import InverseKinematics
         from pydrake.solvers import Solve
+
+        modes = [None] if d_W is None else ([finger_mode] if finger_mode else list(FINGER_MODES))
+        mine = self.arm_index[arm]
+        for mode in modes:
+            prog, q = self._program(arm, kind, p_WC, d_W, q_seed, mode)
+            for attempt in range(1 + restarts):
+                guess = np.array(q_seed, dtype=float)
+                if attempt > 0:
+                    guess[mine] = self.rng.uniform(self.lower[mine], self.upper[mine])
+                prog.SetInitialGuess(q, guess)
+                result = Solve(prog)
+                if result.is_success():
+                    return result.GetSolution(q)
+        return None
+
+    def _program(self, arm, kind, p_WC, d_W, q_seed, mode):
+        from pydrake.multibody.inverse_kinematics import InverseKinematics
 
         ik = InverseKinematics(self.plant, with_joint_limits=True)
         q = ik.q()
@@ -235,14 +254,14 @@ class ArmIK:
         p_HC = R.contact_point_H(arm, kind or "tap")
         ik.AddPositionConstraint(H, p_HC, W, p_WC - POSITION_TOL_M, p_WC + POSITION_TOL_M)
         if d_W is not None:
-            ik.AddAngleBetweenVectorsConstraint(W, d_W, H, R.contact_normal_H(arm, kind), 0.0,
-                                                math.radians(NORMAL_CONE_DEG))
+            n_H = R.contact_normal_H(arm, kind)
+            ik.AddAngleBetweenVectorsConstraint(W, d_W, H, n_H, 0.0, math.radians(NORMAL_CONE_DEG))
             side_W = np.cross([0.0, 0.0, 1.0], d_W)
-            ik.AddAngleBetweenVectorsConstraint(W, side_W / np.linalg.norm(side_W), H, R.contact_normal_H(arm, kind),
+            ik.AddAngleBetweenVectorsConstraint(W, side_W / np.linalg.norm(side_W), H, n_H,
                                                 math.radians(90 - NORMAL_SIDEWAYS_DEG),
                                                 math.radians(90 + NORMAL_SIDEWAYS_DEG))
             ik.AddAngleBetweenVectorsConstraint(W, np.array([0.0, 0.0, -1.0]), H, R.FINGER_AXIS_H,
-                                                *np.radians(FINGER_FROM_DOWN_DEG))
+                                                *np.radians(FINGER_MODES[mode]))
         # Every corner of the paddle clear of the table top.
         for corner in PADDLE_CORNERS_H:
             ik.AddPositionConstraint(H, corner, W, np.array([-np.inf, -np.inf, TABLE_CLEARANCE_M]),
@@ -251,16 +270,14 @@ class ArmIK:
         other = self.arm_index["left" if arm == "right" else "right"]
         prog.AddBoundingBoxConstraint(q_seed[other], q_seed[other], q[other])
         prog.AddQuadraticErrorCost(np.eye(len(q)), q_seed, q)
-        mine = self.arm_index[arm]
-        for attempt in range(1 + restarts):
-            guess = np.array(q_seed, dtype=float)
-            if attempt > 0:
-                guess[mine] = self.rng.uniform(self.lower[mine], self.upper[mine])
-            prog.SetInitialGuess(q, guess)
-            result = Solve(prog)
-            if result.is_success():
-                return result.GetSolution(q)
-        return None
+        return prog, q
+
+    def finger_mode(self, arm: str, q: np.ndarray) -> str:
+        """Which FINGER_MODES posture ``arm`` is in at q ("down" or "level")."""
+        self.plant.SetPositions(self.context, q)
+        X_WH = self.plant.CalcRelativeTransform(self.context, self.plant.world_frame(), self.hand_frame[arm])
+        f = X_WH.rotation().matrix() @ R.FINGER_AXIS_H
+        return "down" if -f[2] > math.cos(math.radians(45)) else "level"
 
     def contact_point_W(self, arm: str, kind: str, q: np.ndarray) -> np.ndarray:
         """Forward kinematics: the contact point of ``arm``'s ``kind`` face at q (world, m)."""
@@ -291,12 +308,14 @@ class MotorSkills:
         n = max(2, int(math.ceil(length / KNOT_SPACING_M)) + 1)
         taus = np.linspace(0.0, 1.0, n)
         q = np.array(q0, dtype=float)
+        modes = {s.arm: self.ik.finger_mode(s.arm, q) for s in strokes}
         knots, times = [q.copy()], [0.0]
         for tau in taus[1:]:
             sv = float(min_jerk(np.array(tau)))
             for s in strokes:
                 p = starts[s.arm] + (ends[s.arm] - starts[s.arm]) * sv
-                sol = self.ik.solve(s.arm, s.kind, p, s.direction_W if keep_face else None, q, restarts=1)
+                sol = self.ik.solve(s.arm, s.kind, p, s.direction_W if keep_face else None, q, restarts=1,
+                                    finger_mode=modes[s.arm])
                 if sol is None:
                     if allow_short:
                         return Segment(name, np.array(times), np.array(knots), guarded), True
@@ -307,6 +326,21 @@ class MotorSkills:
             knots.append(q.copy())
             times.append(tau * duration)
         return Segment(name, np.array(times), np.array(knots), guarded), False
+
+    def _solve_start(self, s: HandStroke, q: np.ndarray) -> np.ndarray | None:
+        """IK for a stroke's pre-action pose: first from the reachability map's stored posture
+        there (so that the executor agrees with the action space), then from ``q`` with restarts."""
+        from planning.reachability import seed_posture
+
+        hx, hy = -s.start_W[0] * 100, s.start_W[1] * 100
+        seed7 = seed_posture(s.arm, s.kind, hx, hy)
+        if seed7 is not None:
+            guess = q.copy()
+            guess[self.ik.arm_index[s.arm]] = seed7
+            sol = self.ik.solve(s.arm, s.kind, s.start_W, s.direction_W, guess, restarts=0)
+            if sol is not None:
+                return sol
+        return self.ik.solve(s.arm, s.kind, s.start_W, s.direction_W, q)
 
     def _joint_move(self, q0: np.ndarray, q1: np.ndarray, name: str, guarded: bool) -> Segment:
         dq = float(np.max(np.abs(q1 - q0)))
@@ -330,7 +364,7 @@ class MotorSkills:
         # Pre-action pose first: if it is unreachable nothing moves.
         q_pre = q_now.copy()
         for s in strokes:
-            sol = self.ik.solve(s.arm, s.kind, s.start_W, s.direction_W, q_pre)
+            sol = self._solve_start(s, q_pre)
             if sol is None:
                 raise ActionUnreachable(
                     f"{action}: object {action.obj!r} is outside the {s.arm} arm's action space for "
@@ -341,7 +375,8 @@ class MotorSkills:
                  for s in strokes}
         q_above = q_pre.copy()
         for s in strokes:
-            sol = self.ik.solve(s.arm, s.kind, above[s.arm], s.direction_W, q_above)
+            sol = self.ik.solve(s.arm, s.kind, above[s.arm], s.direction_W, q_above,
+                                finger_mode=self.ik.finger_mode(s.arm, q_pre))
             if sol is None:
                 raise ActionUnreachable(f"{action}: no IK solution above the pre-action pose of the {s.arm} hand")
             q_above = sol

@@ -25,6 +25,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "learn": ("relaff_drake.commands.learn", "fit the affordance model from exploration data, write a DC program"),
     "perceive": ("relaff_drake.commands.perceive", "render both eyes, run stereo perception, print each object seen next to the truth"),
     "validate": ("relaff_drake.commands.validate", "held-out RMSE, log-likelihood, coverage and region accuracy of a model"),
+    "act": ("relaff_drake.commands.act", "simulate one action on a scene, print every object's pose before and after"),
+    "reach": ("relaff_drake.commands.reach", "draw an arm's IK action space over the table (--regenerate rebuilds the maps)"),
 }
 
 

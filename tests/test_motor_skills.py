@@ -66,7 +66,7 @@ def test_ik_posture_meets_position_and_orientation(skills):
     n = Rm @ R.contact_normal_H("right", "tap")
     assert math.degrees(math.acos(np.clip(n @ d, -1, 1))) <= M.NORMAL_CONE_DEG + 0.5
     f = Rm @ R.FINGER_AXIS_H
-    assert abs(f[2]) <= math.sin(math.radians(10.5))  # fingers level
+    assert abs(f[2]) <= math.sin(math.radians(10.5)) or -f[2] >= math.cos(math.radians(12.5))  # level or down
 
 
 def test_unreachable_pose_has_no_solution(skills):

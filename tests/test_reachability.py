@@ -14,17 +14,17 @@ def both_sides(kind, x, y):
 
 @pytest.mark.parametrize("kind", ["tap", "push"])
 def test_papers_pattern_middle_both_sides_one_far_corners_none(kind):
-    y_mid = 40.0 if kind == "tap" else 30.0
+    y_mid, x_side = (40.0, 22.0) if kind == "tap" else (30.0, 30.0)
     assert both_sides(kind, 0.0, y_mid) == (True, True)  # the middle: both arms
-    assert both_sides(kind, 22.0, y_mid) == (True, False)  # the robot's left side: left arm only
-    assert both_sides(kind, -22.0, y_mid) == (False, True)  # its right side: right arm only
+    assert both_sides(kind, x_side, y_mid) == (True, False)  # the robot's left side: left arm only
+    assert both_sides(kind, -x_side, y_mid) == (False, True)  # its right side: right arm only
     for x in (-30.0, 30.0):
         assert both_sides(kind, x, 60.0) == (False, False)  # the far corners: neither
 
 
 def test_two_arm_push_in_the_middle_only():
     assert rb.reachable("both", "push", 0.0, 30.0)
-    assert not rb.reachable("both", "push", 25.0, 30.0)
+    assert not rb.reachable("both", "push", 40.0, 30.0)
     assert not rb.reachable("both", "push", 0.0, 65.0)
 
 
