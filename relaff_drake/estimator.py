@@ -133,25 +133,29 @@ def predictive_pvalue(samples: np.ndarray, weights: np.ndarray, z: np.ndarray, s
 class ParticleFilter:
     """The DC particle filter over the objects' coordinates.
 
+    The filter holds the model (the engine) and its settings; the belief and the random generator
+    are passed in and out explicitly, so that a Drake system can keep both in its state:
+
+        b = pf.initialize(snapshot, rng)
+        b = pf.update(b, "tap(o1,right,10)", snapshot_after, rng)
+
     Args:
         engine: a VectorEngine over the affordance program with the scene's object/shape facts and
             state variables coordX(O):t / coordY(O):t for every object; its ``actions`` include the
             actions that will be executed (others are added on first use).
         object_ids: the objects tracked (all must be state variables of the engine).
         n_particles: N.
-        seed: every random number of the filter comes from this.
         alpha: the p-value below which an observed effect counts as not predicted.
     """
 
     def __init__(self, engine: VectorEngine, object_ids, n_particles: int = DEFAULT_PARTICLES,
-                 seed: int = 0, alpha: float = DEFAULT_ALPHA):
+                 alpha: float = DEFAULT_ALPHA):
         if n_particles < 2:
             raise UserError(f"the particle filter needs at least 2 particles, got {n_particles}")
         self.engine = engine
         self.ids = list(object_ids)
         self.n = int(n_particles)
         self.alpha = float(alpha)
-        self.rng = np.random.default_rng(seed)
         # Rows of coordX / coordY per object: the filter reads and writes the engine's particle arrays.
         self._rows = {}
         for oid in self.ids:
@@ -163,11 +167,10 @@ class ParticleFilter:
                                     f"(its state: {', '.join(engine.state_text())})")
                 rows.append(engine.state_index[key])
             self._rows[oid] = tuple(rows)
-        self.belief: Belief | None = None
-        self._updates = 0
 
     # ---- the filter --------------------------------------------------------------------------------
-    def initialize(self, observations: list[ObservedObject], command_id: int = -1) -> Belief:
+    def initialize(self, observations: list[ObservedObject], rng: np.random.Generator,
+                   command_id: int = -1) -> Belief:
         """The first belief: particles spread around the first snapshot with each object's sigma.
 
         Raises:
@@ -178,33 +181,35 @@ class ParticleFilter:
         if unseen:
             raise UserError(f"the first perception snapshot did not see {', '.join(unseen)}: the state "
                             "estimator needs a first sighting of every object to start its belief")
-        ps = self.engine.prior(self.n, self.rng)
+        ps = self.engine.prior(self.n, rng)
         value = ps.value.copy()
         for oid, o in obs.items():
             s = _sigma(o)
             rx, ry = self._rows[oid]
-            value[rx] = o.x + self.rng.normal(0.0, s, self.n)
-            value[ry] = o.y + self.rng.normal(0.0, s, self.n)
+            value[rx] = o.x + rng.normal(0.0, s, self.n)
+            value[ry] = o.y + rng.normal(0.0, s, self.n)
         ps = ParticleSet(ps.t, value, ps.defined, np.zeros(self.n))
-        return self._publish(ps, obs, {}, None, None, float(self.n), command_id, ())
+        return self._publish(None, ps, obs, {}, None, None, float(self.n), command_id, ())
 
-    def predict(self, action: str) -> ParticleSet:
+    def predict(self, belief: Belief, action: str, rng: np.random.Generator) -> ParticleSet:
         """Particles after ``action`` under the transition model (not yet weighted)."""
-        if self.belief is None:
-            raise RuntimeError("ParticleFilter.predict before initialize")
-        return self.engine.step(self.belief.particles, str(action), self.rng)
+        return self.engine.step(belief.particles, str(action), rng)
 
-    def update(self, action: str, observations: list[ObservedObject], command_id: int = -1) -> Belief:
+    def update(self, belief: Belief, action: str | None, observations: list[ObservedObject],
+               rng: np.random.Generator, command_id: int = -1) -> Belief:
         """Fold one executed action and the snapshot taken after it into the belief.
 
         Args:
-            action: the action executed since the last update, e.g. "tap(o1,right,10)".
+            belief: the belief before the action.
+            action: the action executed since then, e.g. "tap(o1,right,10)"; None when nothing was
+                executed (an action the arm could not start): the snapshot alone is folded in.
             observations: the snapshot after it (missing objects: ObservedObject.missing or absent).
+            rng: the generator (advanced).
             command_id: the executor command this action was (carried into the Belief).
         Returns:
-            The new Belief (also kept as ``self.belief``).
+            The new Belief.
         """
-        ps = self.predict(action)
+        ps = belief.particles if action is None else self.predict(belief, action, rng)
         obs = self._by_id(observations)
         uniform = np.full(self.n, 1.0 / self.n)
         value = ps.value.copy()
@@ -215,11 +220,11 @@ class ParticleFilter:
             rx, ry = self._rows[oid]
             pred = np.column_stack([value[rx], value[ry]])
             z = np.array([o.x, o.y])
-            pvalues[oid] = predictive_pvalue(pred, uniform, z, s, self.rng)
+            pvalues[oid] = predictive_pvalue(pred, uniform, z, s, rng)
             if pvalues[oid] < self.alpha:
                 # Not an effect the model predicts: follow the perception for this object.
-                value[rx] = o.x + self.rng.normal(0.0, s, self.n)
-                value[ry] = o.y + self.rng.normal(0.0, s, self.n)
+                value[rx] = o.x + rng.normal(0.0, s, self.n)
+                value[ry] = o.y + rng.normal(0.0, s, self.n)
                 notes.append(f"{oid}: observed at ({o.x:.1f}, {o.y:.1f}), which the model did not predict "
                              f"after {action} (p = {pvalues[oid]:.3f}); belief reset to the observation")
                 continue
@@ -227,14 +232,15 @@ class ParticleFilter:
         w = np.exp(logw - logw.max())
         w /= w.sum()
         ess = float(1.0 / np.sum(w**2))
-        idx = systematic_resample(w, self.rng)
+        idx = systematic_resample(w, rng)
         ps = ParticleSet(ps.t, value[:, idx], ps.defined[:, idx], np.zeros(self.n))
-        self._jitter(ps)
+        self._jitter(ps, rng)
         missed = [oid for oid in self.ids if oid not in obs]
         if missed:
             notes.append(f"not seen: {', '.join(missed)} (kept at the prediction)")
         effect_ok = all(p >= self.alpha for p in pvalues.values())
-        return self._publish(ps, obs, pvalues, str(action), effect_ok, ess, command_id, tuple(notes))
+        return self._publish(belief, ps, obs, pvalues, None if action is None else str(action), effect_ok, ess,
+                             command_id, tuple(notes))
 
     # ---- helpers -----------------------------------------------------------------------------------
     def _by_id(self, observations) -> dict[str, ObservedObject]:
@@ -247,17 +253,17 @@ class ParticleFilter:
                 out[o.id] = o
         return out
 
-    def _jitter(self, ps: ParticleSet) -> None:
+    def _jitter(self, ps: ParticleSet, rng: np.random.Generator) -> None:
         """Regularisation after resampling: Gaussian kernel of Silverman's width on each coordinate."""
         h = (4.0 / (self.n * 4.0)) ** (1.0 / 6.0)  # d = 2 per object
         for rows in self._rows.values():
             for r in rows:
                 std = float(ps.value[r].std())
                 if std > 0:
-                    ps.value[r] += self.rng.normal(0.0, h * std, self.n)
+                    ps.value[r] += rng.normal(0.0, h * std, self.n)
 
-    def _publish(self, ps, obs, pvalues, action, effect_ok, ess, command_id, notes) -> Belief:
-        previous = self.belief.objects if self.belief is not None else {}
+    def _publish(self, before, ps, obs, pvalues, action, effect_ok, ess, command_id, notes) -> Belief:
+        previous = before.objects if before is not None else {}
         objects = {}
         for oid in self.ids:
             rx, ry = self._rows[oid]
@@ -265,10 +271,9 @@ class ParticleFilter:
             last = obs.get(oid) or (previous[oid].last_observation if oid in previous else None)
             objects[oid] = ObjectEstimate(oid, (float(xy[0].mean()), float(xy[1].mean())), np.cov(xy),
                                           oid in obs, last, pvalues.get(oid))
-        step = 0 if self.belief is None or action is None else self.belief.step + 1
-        self._updates += 1
-        self.belief = Belief(ps, objects, step, action, effect_ok, ess, self._updates, command_id, notes)
-        return self.belief
+        step = 0 if before is None else before.step + (action is not None)
+        update_id = 0 if before is None else before.update_id + 1
+        return Belief(ps, objects, step, action, effect_ok, ess, update_id, command_id, notes)
 
 
 def _ground(text: str):

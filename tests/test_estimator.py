@@ -1,0 +1,137 @@
+"""The DC particle filter (relaff_drake/estimator.py) on the hand-made tap program of the fixtures."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from relaff_drake.dc import Program, VectorEngine
+from relaff_drake.errors import UserError
+from relaff_drake.estimator import ParticleFilter, predictive_pvalue, systematic_resample
+from relaff_drake.observation import ObservedObject
+from relaff_drake.scene import parse_scene
+
+TAP_MODEL = Path(__file__).parent / "fixtures" / "dc" / "tap_model.dc"
+TAP = "tap(o1,right,10)"
+
+
+def make_filter(objects, n=1000):
+    scene = parse_scene({"objects": [{"id": i, "model": "sprism_a", "x": x, "y": y} for i, x, y in objects]})
+    prog = Program.from_file(TAP_MODEL)
+    prog.add_scene(scene)
+    return ParticleFilter(VectorEngine(prog, actions=[TAP]), scene.ids, n_particles=n)
+
+
+def seen(oid, x, y, sigma=0.5):
+    return ObservedObject(oid, "sprism", x, y, sigma_cm=sigma)
+
+
+def test_tracks_a_known_motion():
+    # o1 is tapped three times; the true displacements are what the world did (within the model's
+    # N(10.33, 0.52)); perception sees them with 0.5 cm noise.
+    rng_world = np.random.default_rng(7)
+    pf = make_filter([("o1", -30, 35), ("o2", 12, 60)])
+    rng = np.random.default_rng(0)
+    truth = np.array([-30.0, 35.0])
+    b = pf.initialize([seen("o1", *truth), seen("o2", 12, 60)], rng)
+    assert b.step == 0 and b.effect_predicted is None
+    for k, d in enumerate((10.8, 9.6, 10.2), start=1):
+        predicted_x = b.mean("o1")[0] + 10.33
+        truth = truth + [d, 0.0]
+        z = truth + rng_world.normal(0, 0.5, 2)
+        b = pf.update(b, TAP, [seen("o1", *z), seen("o2", 12, 60)], rng)
+        assert b.step == k and b.action == TAP
+        assert b.effect_predicted is True
+        est = np.array(b.mean("o1"))
+        # The posterior sits between the prediction and the observation, close to the truth.
+        assert np.linalg.norm(est - truth) < 0.6, (k, est, truth)
+        assert min(predicted_x, z[0]) - 0.3 < est[0] < max(predicted_x, z[0]) + 0.3
+        # Fusing the prediction (sd 0.72 with the prior) and the observation (sd 0.5) narrows the belief.
+        assert np.sqrt(b.objects["o1"].cov[0, 0]) < 0.5
+    assert abs(b.mean("o2")[0] - 12) < 0.3 and abs(b.mean("o2")[1] - 60) < 0.3
+
+
+def test_missed_detection_keeps_the_prediction():
+    # o2 sits in the interaction region of o1's tap: the model moves it by 7.05 + 0.57*8 + 0.02*2.
+    pf = make_filter([("o1", 0, 35), ("o2", 8, 37)])
+    rng = np.random.default_rng(1)
+    b = pf.initialize([seen("o1", 0, 35), seen("o2", 8, 37)], rng)
+    b = pf.update(b, TAP, [seen("o1", 10.3, 35), ObservedObject.missing("o2")], rng)
+    o2 = b.objects["o2"]
+    assert not o2.seen and o2.effect_pvalue is None
+    assert abs(o2.mean[0] - (8 + 11.65)) < 0.5 and abs(o2.mean[1] - 37) < 0.5
+    # Its spread is the prediction's (0.5 from the start, the effect's sqrt(0.41), the distX term),
+    # not the narrow posterior of a seen object.
+    assert 0.6 < np.sqrt(o2.cov[0, 0]) < 1.2
+    assert any("not seen: o2" in n for n in b.notes)
+    assert b.objects["o2"].last_observation.x == 8  # what was last seen stays available
+    # An object left out of the list altogether is missed too.
+    b2 = pf.update(b, TAP, [seen("o1", 20.6, 35)], rng)
+    assert not b2.objects["o2"].seen
+
+
+def test_unpredicted_effect_is_reported_and_followed():
+    pf = make_filter([("o1", -30, 35), ("o2", 12, 60)])
+    rng = np.random.default_rng(2)
+    b = pf.initialize([seen("o1", -30, 35), seen("o2", 12, 60)], rng)
+    # The tap did nothing (the hand missed): o1 is still where it was.
+    b = pf.update(b, TAP, [seen("o1", -30, 35), seen("o2", 12, 60)], rng)
+    assert b.effect_predicted is False
+    assert b.objects["o1"].effect_pvalue < 0.01 and b.objects["o2"].effect_pvalue > 0.1
+    assert abs(b.mean("o1")[0] + 30) < 0.3  # the belief follows the perception
+    assert any("did not predict" in n for n in b.notes)
+
+
+def test_no_action_update_only_weighs():
+    pf = make_filter([("o1", -30, 35), ("o2", 12, 60)])
+    rng = np.random.default_rng(3)
+    b = pf.initialize([seen("o1", -30, 35), seen("o2", 12, 60)], rng)
+    b2 = pf.update(b, None, [seen("o1", -29.5, 35), seen("o2", 12, 60)], rng)
+    assert b2.step == 0 and b2.action is None and b2.update_id == 1
+    assert -29.9 < b2.mean("o1")[0] < -29.5
+
+
+def test_same_seed_same_belief():
+    def run(seed):
+        pf = make_filter([("o1", 0, 35), ("o2", 8, 37)], n=300)
+        rng = np.random.default_rng(seed)
+        b = pf.initialize([seen("o1", 0, 35), seen("o2", 8, 37)], rng)
+        return pf.update(b, TAP, [seen("o1", 10.3, 35), seen("o2", 19.5, 37)], rng)
+
+    a, b = run(5), run(5)
+    assert np.array_equal(a.particles.value, b.particles.value)
+    assert not np.array_equal(a.particles.value, run(6).particles.value)
+
+
+def test_bad_input_is_refused():
+    pf = make_filter([("o1", 0, 35), ("o2", 8, 37)], n=50)
+    rng = np.random.default_rng(0)
+    with pytest.raises(UserError, match="did not see o2"):
+        pf.initialize([seen("o1", 0, 35), ObservedObject.missing("o2")], rng)
+    with pytest.raises(UserError, match="'o9'"):
+        pf.initialize([seen("o1", 0, 35), seen("o2", 8, 37), seen("o9", 1, 1)], rng)
+    with pytest.raises(UserError, match="sigma_cm"):
+        pf.initialize([seen("o1", 0, 35), ObservedObject("o2", "sprism", 8, 37)], rng)
+    with pytest.raises(UserError, match="no state variable coordX\\(o7\\)"):
+        ParticleFilter(pf.engine, ["o1", "o7"])
+
+
+def test_systematic_resample():
+    rng = np.random.default_rng(0)
+    assert set(systematic_resample(np.array([0.0, 1.0, 0.0]), rng)) == {1}
+    w = rng.dirichlet(np.ones(20))
+    total = np.zeros(20)
+    for _ in range(200):
+        counts = np.bincount(systematic_resample(w, rng), minlength=20)
+        # Systematic resampling: every count is N * w rounded down or up, never further off.
+        assert np.all((counts >= np.floor(20 * w)) & (counts <= np.ceil(20 * w)))
+        total += counts
+    assert np.allclose(total / 200, 20 * w, atol=0.25)
+
+
+def test_predictive_pvalue():
+    rng = np.random.default_rng(0)
+    samples = rng.normal(0, 1, (500, 2))
+    w = np.full(500, 1 / 500)
+    assert predictive_pvalue(samples, w, np.array([0.2, -0.1]), 0.5, rng) > 0.5
+    assert predictive_pvalue(samples, w, np.array([6.0, 0.0]), 0.5, rng) < 0.01
