@@ -78,5 +78,8 @@ def test_recognize_eval_command(program, tmp_path, capsys):
     data = json.loads((out / "recognition.json").read_text())
     assert len(data["trials"]) == 3 and data["command"].startswith("relaff recognize-eval --model")
     assert "| ObjMain and A | 3 |" in (out / "recognition.md").read_text()
+    assert main(["recognize-eval", "--model", str(program), "--world", "model", "--settings", "3",
+                 "--objects", "4", "--samples", "100", "--no-progress", "--workers", "2", "--out", str(out / "w2")]) == 0
+    assert json.loads((out / "w2" / "recognition.json").read_text())["trials"] == data["trials"]
     assert main(["recognize-eval", "--model", str(tmp_path / "none.dc"), "--world", "model"]) == 2
     assert "no such file" in capsys.readouterr().err

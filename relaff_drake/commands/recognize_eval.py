@@ -21,31 +21,31 @@ def add_arguments(parser) -> None:
     parser.add_argument("--perception-noise", type=float, default=0.0,
                         help="Gaussian noise added to the observed after-coordinates, cm (default 0)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--workers", type=int, default=1, help="settings in parallel processes (default 1)")
     parser.add_argument("--no-progress", action="store_true")
     parser.add_argument("--out", default=None, help="folder for recognition.json and recognition.md")
 
 
 def run(args) -> int:
-    from tqdm import tqdm
-
     from relaff_drake.evaluation.provenance import machine_info
     from relaff_drake.evaluation.recognition import (
-        generate_setting, physics_executor, recognition_table, summarize_recognition, trial,
+        generate_setting, physics_executor, recognition_table, run_trials, summarize_recognition,
     )
 
     if args.settings < 1 or not 2 <= args.objects <= 18:
         raise UserError("--settings must be >= 1 and --objects between 2 and 18")
+    if args.workers < 1:
+        raise UserError("--workers must be at least 1")
     if args.samples < 1 or not args.sigma > 0 or args.perception_noise < 0:
         raise UserError("--samples must be >= 1, --sigma > 0 and --perception-noise >= 0")
     if not Path(args.model).is_file():
         raise UserError(f"--model {args.model}: no such file")
-    execute = physics_executor() if args.world == "physics" else None
-    records = []
-    for i in tqdm(range(args.settings), desc="settings", unit="setting", file=sys.stderr,
-                  disable=args.no_progress):
-        scene = generate_setting(i, args.objects, args.seed)
-        records.append(trial(i, scene, args.model, world=args.world, samples=args.samples, sigma_cm=args.sigma,
-                             perception_noise_cm=args.perception_noise, seed=args.seed, execute=execute))
+    if args.world == "physics":
+        physics_executor()  # refuses now, clearly, if the station is missing
+    settings = [generate_setting(i, args.objects, args.seed) for i in range(args.settings)]
+    records = run_trials(settings, args.model, workers=args.workers, progress=not args.no_progress,
+                         world=args.world, samples=args.samples, sigma_cm=args.sigma,
+                         perception_noise_cm=args.perception_noise, seed=args.seed)
     summary = summarize_recognition(records)
     errors = [r["error"] for r in records if r.get("error")]
     if not summary["recognised"]:
@@ -60,7 +60,8 @@ def run(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
         command = (f"relaff recognize-eval --model {args.model} --settings {args.settings} --objects {args.objects} "
                    f"--world {args.world} --samples {args.samples} --sigma {args.sigma:g} "
-                   f"--perception-noise {args.perception_noise:g} --seed {args.seed} --out {args.out}")
+                   f"--perception-noise {args.perception_noise:g} --seed {args.seed} --workers {args.workers} "
+                   f"--out {args.out}")
         (out / "recognition.json").write_text(json.dumps(
             {"command": command, "machine": machine_info(), "summary": summary, "trials": records}, indent=1) + "\n")
         (out / "recognition.md").write_text(

@@ -156,6 +156,29 @@ def model_world_executor(model: ProgramModel, action: Action) -> Poses:
     return {oid: (float(x), float(y)) for oid, (x, y) in zip(model.ids, after)}
 
 
+def run_trials(settings: list[Scene], program_path, *, workers: int = 1, progress: bool = True, **kw) -> list[dict]:
+    """`trial` on every setting, in this process or a process pool of ``workers``; in order."""
+    import sys
+    from concurrent.futures import ProcessPoolExecutor
+    from functools import partial
+    from multiprocessing import get_context
+
+    from tqdm import tqdm
+
+    jobs = partial(_trial_of, program_path=program_path, kw=kw)
+    bar = dict(total=len(settings), desc="settings", unit="setting", file=sys.stderr, disable=not progress)
+    items = list(enumerate(settings))
+    if workers <= 1:
+        return [jobs(item) for item in tqdm(items, **bar)]
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("forkserver")) as pool:
+        return list(tqdm(pool.map(jobs, items), **bar))
+
+
+def _trial_of(item, program_path, kw):
+    index, scene = item
+    return trial(index, scene, program_path, **kw)
+
+
 def physics_executor() -> Callable[[Scene, Action], Poses]:
     """Executes an action in the Drake station (diagrams.run_action.simulate_action, issue 2/6)."""
     try:
@@ -172,20 +195,34 @@ def physics_executor() -> Callable[[Scene, Action], Poses]:
 
 
 def trial(index: int, scene: Scene, program_path, *, world: str, samples: int, sigma_cm: float,
-          perception_noise_cm: float, seed: int, execute=None) -> dict:
-    """One setting: execute a random candidate action, recognise it; the record of the trial."""
+          perception_noise_cm: float, seed: int) -> dict:
+    """One setting: execute a random candidate action, recognise it; the record of the trial.
+
+    Randomness comes from (seed, index) alone, so trials can run in any process and order.
+    """
     rng = np.random.default_rng(np.random.SeedSequence([seed, 11, index]))
+    execute = physics_executor() if world == "physics" else None
     model = ProgramModel(program_path, scene, samples, rng)
     candidates = model.candidates()
     if not candidates:
         return {"setting": index, "name": scene.name, "executed": None, "candidates": 0,
                 "error": "no applicable action"}
-    executed = candidates[int(rng.integers(len(candidates)))]
-    try:
-        after = model_world_executor(model, executed) if world == "model" else execute(scene, executed)
-    except Exception as e:  # e.g. an action the arm cannot execute here: counted, not fatal
-        return {"setting": index, "name": scene.name, "executed": str(executed), "candidates": len(candidates),
-                "error": f"could not execute {executed}: {type(e).__name__}: {e}"}
+    # A random candidate the robot can execute: in physics the executor refuses (UserError, nothing
+    # simulated) an action outside the arm's action space, and the next one in random order is tried.
+    after, refusals = None, []
+    for k in rng.permutation(len(candidates)):
+        executed = candidates[int(k)]
+        try:
+            after = model_world_executor(model, executed) if world == "model" else execute(scene, executed)
+            break
+        except UserError as e:
+            refusals.append(f"{executed}: {e}")
+        except Exception as e:  # the simulation failed: counted, not fatal
+            return {"setting": index, "name": scene.name, "executed": str(executed), "candidates": len(candidates),
+                    "error": f"could not execute {executed}: {type(e).__name__}: {e}"}
+    if after is None:
+        return {"setting": index, "name": scene.name, "executed": None, "candidates": len(candidates),
+                "error": f"no candidate action could be executed (first refusal: {refusals[0]})"}
     if perception_noise_cm:
         after = {k: (x + rng.normal(0, perception_noise_cm), y + rng.normal(0, perception_noise_cm))
                  for k, (x, y) in after.items()}
