@@ -9,7 +9,7 @@ import pytest
 
 pytest.importorskip("relaff_drake.dc")
 
-from relaff_drake.actions import parse_action  # noqa: E402
+from relaff_drake.actions import paper_actions, parse_action  # noqa: E402
 from relaff_drake.cli import main  # noqa: E402
 from relaff_drake.evaluation.recognition import (  # noqa: E402
     generate_setting, predict, predictive_loglik, summarize_recognition, trial,
@@ -83,3 +83,12 @@ def test_recognize_eval_command(program, tmp_path, capsys):
     assert json.loads((out / "w2" / "recognition.json").read_text())["trials"] == data["trials"]
     assert main(["recognize-eval", "--model", str(tmp_path / "none.dc"), "--world", "model"]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_physics_recognition_runs_one_setting(program):
+    pytest.importorskip("diagrams.run_action", reason="needs the station's simulate_action (issue 2)")
+    rec = trial(0, generate_setting(0, 6, 0), program, world="physics", samples=200, sigma_cm=1.0,
+                perception_noise_cm=0.0, seed=0)
+    assert rec["error"] is None, rec["error"]
+    assert rec["executed"] in {str(a) for a in paper_actions([f"o{i}" for i in range(1, 7)])}
