@@ -371,22 +371,19 @@ class MotorSkills:
                     f"{action.kind} (no IK solution for the pre-action pose at table "
                     f"({-s.start_W[0] * 100:.1f}, {s.start_W[1] * 100:.1f}) cm)")
             q_pre = sol
+        # The descent onto the pre-action pose is planned backwards, lifting from q_pre in its own
+        # posture branch as far as the arm reaches (up to APPROACH_LIFT_M), then reversed.
+        starts = {s.arm: s.start_W for s in strokes}
         above = {s.arm: s.start_W + np.array([0, 0, APPROACH_LIFT_M]) - s.direction_W * APPROACH_BACK_M
                  for s in strokes}
-        q_above = q_pre.copy()
-        for s in strokes:
-            sol = self.ik.solve(s.arm, s.kind, above[s.arm], s.direction_W, q_above,
-                                finger_mode=self.ik.finger_mode(s.arm, q_pre))
-            if sol is None:
-                raise ActionUnreachable(f"{action}: no IK solution above the pre-action pose of the {s.arm} hand")
-            q_above = sol
-        approach_1 = self._joint_move(q_now, q_above, "approach", guarded=True)
-        descent, _ = self._line(strokes, above, {s.arm: s.start_W for s in strokes}, q_above,
-                                0.4, "approach", guarded=True)
-        # Join the two approach pieces into one guarded segment, ending exactly at q_pre's path.
+        lift, _ = self._line(strokes, starts, above, q_pre, 0.4, "approach", guarded=True, allow_short=True)
+        T = lift.duration
+        descent_times = T - lift.times[::-1] if len(lift.times) > 1 else np.array([0.0])
+        descent_knots = lift.knots[::-1]
+        approach_1 = self._joint_move(q_now, descent_knots[0], "approach", guarded=True)
         t1 = approach_1.duration
-        segments.append(Segment("approach", np.concatenate([approach_1.times, t1 + descent.times[1:]]),
-                                np.vstack([approach_1.knots, descent.knots[1:]]), True))
+        segments.append(Segment("approach", np.concatenate([approach_1.times, t1 + descent_times[1:]]),
+                                np.vstack([approach_1.knots, descent_knots[1:]]), True))
         q = segments[-1].knots[-1]
 
         D = action.distance_cm / 100.0
