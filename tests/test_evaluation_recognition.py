@@ -81,6 +81,11 @@ def test_recognize_eval_command(program, tmp_path, capsys):
     assert main(["recognize-eval", "--model", str(program), "--world", "model", "--settings", "3",
                  "--objects", "4", "--samples", "100", "--no-progress", "--workers", "2", "--out", str(out / "w2")]) == 0
     assert json.loads((out / "w2" / "recognition.json").read_text())["trials"] == data["trials"]
+    page = tmp_path / "results.md"
+    assert main(["report", str(out), "--out", str(page)]) == 0
+    text = page.read_text()
+    assert "## `rec`: action recognition" in text and "| ObjMain and A | 3 |" in text
+    assert "relaff recognize-eval --model" in text
     assert main(["recognize-eval", "--model", str(tmp_path / "none.dc"), "--world", "model"]) == 2
     assert "no such file" in capsys.readouterr().err
 

@@ -3,6 +3,7 @@ and the exact commands, so anyone can rerun what is reported."""
 
 from __future__ import annotations
 
+import json
 import shlex
 from pathlib import Path
 
@@ -11,6 +12,7 @@ from relaff_drake.evaluation.faults import Faults
 from relaff_drake.evaluation.figures import faults_figure, figure13
 from relaff_drake.evaluation.provenance import machine_info
 from relaff_drake.evaluation.resultdir import ResultDir, load_result_dir
+from relaff_drake.evaluation.recognition import recognition_table
 from relaff_drake.evaluation.tables import cells_table, objects_label, table8
 
 
@@ -57,8 +59,9 @@ def write_results_doc(dirs: list[str | Path], out: str | Path, argv: list[str] |
     Raises:
         UserError: a folder that is not a result folder, or two folders with the same name.
     """
-    runs = [load_result_dir(p) for p in dirs]
-    names = [r.path.name for r in runs]
+    recognition = [Path(p) for p in dirs if (Path(p) / "recognition.json").exists()]
+    runs = [load_result_dir(p) for p in dirs if Path(p) not in recognition]
+    names = [r.path.name for r in runs] + [p.name for p in recognition]
     if len(set(names)) != len(names):
         raise UserError(f"result folders must have distinct names, got {names}")
     out = Path(out)
@@ -104,5 +107,13 @@ def write_results_doc(dirs: list[str | Path], out: str | Path, argv: list[str] |
         fig = faults_figure([(f"{n} ({Faults.from_dict(r.config.get('faults', {}))})", r.summary) for n, r in rows],
                             fig_dir / "faults.png")
         parts.append(f"\n![Goal success under faults]({fig.relative_to(out.parent).as_posix()})\n")
+    for path in recognition:
+        data = json.loads((path / "recognition.json").read_text())
+        parts.append(f"## `{path.name}`: action recognition (the paper's Tables 5 and 6)\n")
+        parts.append(recognition_table(data["summary"]))
+        s = data["summary"]
+        parts.append(f"\n{s['recognised']} of {s['settings']} settings recognised ({s['skipped']} skipped: no "
+                     f"executable candidate); {s['candidates_mean']:.1f} candidate (action, object) pairs on average.\n")
+        parts.append(f"Measured on: {_machine(data.get('machine'))}.\n\n    {data['command']}\n")
     out.write_text("\n".join(parts) + "\n")
     return out
