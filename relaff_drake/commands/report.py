@@ -4,7 +4,7 @@ from __future__ import annotations
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("dirs", nargs="+", metavar="DIR", help="result folders of `relaff eval`")
+    parser.add_argument("dirs", nargs="+", metavar="DIR", help="result folders of `relaff eval` or `relaff recognize-eval`")
     parser.add_argument("--out", default="docs/results.md", help="the page to write (default docs/results.md)")
 
 
