@@ -49,16 +49,16 @@ def actions() -> list[str]:
     return out
 
 
-def time_steps(fn, min_time: float) -> float:
-    """Seconds per call of fn (repeats until min_time has passed; first call warms caches)."""
+def time_steps(fn, min_time: float) -> tuple[float, float]:
+    """(median, best) seconds per call of fn, over calls repeated for min_time (the first call, which
+    compiles the plan, is not counted). The machine is shared: the best call is the uncontended cost."""
     fn()
-    n, t0 = 0, time.perf_counter()
-    while True:
+    times, t_end = [], time.perf_counter() + min_time
+    while time.perf_counter() < t_end or len(times) < 3:
+        t0 = time.perf_counter()
         fn()
-        n += 1
-        dt = time.perf_counter() - t0
-        if dt >= min_time:
-            return dt / n
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)), float(np.min(times))
 
 
 def main() -> None:
@@ -75,25 +75,24 @@ def main() -> None:
         same = np.full(n, acts.index("tap(o2,right,10)"))
         mixed = rng.integers(0, len(acts), n)
         for label, a in (("same action", same), (f"random of {len(acts)} actions", mixed)):
-            sec = time_steps(lambda: vec.step(ps, a, rng), min_time)
-            rows.append((f"vectorized, {label}", n, sec, n / sec))
-        sec = time_steps(lambda: vec.holds(ps, "goal:t", rng), min_time)
-        rows.append(("vectorized, goal:t evaluation", n, sec, n / sec))
-        sec = time_steps(lambda: vec.applicable(ps, "applicable(A):t", rng), min_time)
-        rows.append(("vectorized, applicability matrix", n, sec, n / sec))
+            rows.append((f"vectorized step, {label}", n, time_steps(lambda: vec.step(ps, a, rng), min_time)))
+        rows.append(("vectorized goal:t", n, time_steps(lambda: vec.holds(ps, "goal:t", rng), min_time)))
+        rows.append(("vectorized applicability matrix (18 actions)", n,
+                     time_steps(lambda: vec.applicable(ps, "applicable(A):t", rng), min_time)))
     ref = ReferenceEngine(program())
     nref = 50 if args.quick else 200
     rps = ref.prior(nref, rng)
-    sec = time_steps(lambda: ref.step(rps, "tap(o2,right,10)", rng), min_time)
-    ref_rate = nref / sec
-    rows.append(("reference, same action", nref, sec, ref_rate))
+    ref_t = time_steps(lambda: ref.step(rps, "tap(o2,right,10)", rng), min_time)
+    ref_rate = nref / ref_t[0]
+    rows.append(("reference step, same action", nref, ref_t))
 
     print(f"# DC engines, six objects, {platform.processor() or platform.machine()}, numpy {np.__version__}, "
           f"{os.cpu_count()} cores visible, single-threaded")
-    print(f"| engine, workload | particles | s per call | particles/s | x reference |")
+    print("| engine, workload | particles | ms per call (median / best) | particle-steps/s (median / best) | x reference (median) |")
     print("|---|---:|---:|---:|---:|")
-    for label, n, sec, rate in rows:
-        print(f"| {label} | {n} | {sec:.4g} | {rate:,.0f} | {rate / ref_rate:,.0f} |")
+    for label, n, (med, best) in rows:
+        print(f"| {label} | {n} | {med * 1e3:.3g} / {best * 1e3:.3g} | {n / med:,.0f} / {n / best:,.0f} | "
+              f"{n / med / ref_rate:,.0f} |")
 
 
 if __name__ == "__main__":

@@ -162,3 +162,45 @@ def test_bad_distributions():
         for make in (VectorEngine, ReferenceEngine):
             with pytest.raises(DCError, match=msg):
                 probability(make(p), "x ~= _", n=500, seed=0)
+
+
+def _random_scene(rng):
+    """Three objects in a row with random gaps, so that taps push neighbours (approx_ok) or not."""
+    from relaff_drake.scene import parse_scene
+    models = ["sprism_a", "sprism_b", "bprism_a"]
+    rng.shuffle(models)
+    x, objs = -20.0, []
+    for i, m in enumerate(models):
+        objs.append({"id": f"o{i + 1}", "model": m, "x": round(x, 2), "y": round(float(rng.uniform(30, 45)), 2)})
+        x += float(rng.uniform(5, 12))
+    return parse_scene({"frame": "table", "objects": objs}, "<random scene>")
+
+
+@pytest.mark.parametrize("seed", [1, 5, 6])  # secondary pushes, a threshold crossed by chance, pushes
+def test_engines_agree_on_random_tap_scenes(seed):
+    # the paper-style model on random scenes and random two-action sequences: E[coordX] of every object
+    # and P(left(o1, o2):t) agree between the engines
+    from pathlib import Path
+    rng = np.random.default_rng(seed)
+    p = Program.from_file(Path(__file__).parent / "fixtures" / "dc" / "tap_model.dc")
+    p.add_scene(_random_scene(rng))
+    kinds = ["tap({},right,10)", "tap({},left,10)", "push({},right,15)"]
+    acts = [kinds[int(rng.integers(3))].format(f"o{int(rng.integers(1, 4))}") for _ in range(2)]
+    vec, ref = VectorEngine(p), ReferenceEngine(p)
+    nv, nr = 20_000, 300
+    r = np.random.default_rng(seed + 100)
+    vp = vec.prior(nv, r)
+    for a in acts:
+        vp = vec.step(vp, a, r)
+    rp = ref.prior(nr, r)
+    for a in acts:
+        rp = ref.step(rp, a, r)
+    for o in ("o1", "o2", "o3"):
+        xv, dv, _ = vec.value(vp, f"coordX({o}):t", r)
+        xr, dr, _ = ref.value(rp, f"coordX({o}):t", r)
+        assert dv.all() and dr.all()
+        tol = 4.5 * max(xv.std(), 1e-9) * np.sqrt(1 / nv + 1 / nr) + 1e-9
+        assert abs(xv.mean() - xr.mean()) < tol, (o, acts, xv.mean(), xr.mean())
+    pv = vec.holds(vp, "left(o1, o2):t", r)[0].mean()
+    pr = ref.holds(rp, "left(o1, o2):t", r)[0].mean()
+    assert abs(pv - pr) < 4.5 * np.sqrt(max(pv * (1 - pv), 0.01) * (1 / nv + 1 / nr)), (acts, pv, pr)

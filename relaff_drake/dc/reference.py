@@ -561,6 +561,9 @@ class ReferenceEngine:
 
     def value(self, parts: "RefParticles", term, rng, evidence=None):
         """(values float array, defined bool array, log-weight increments) of a ground random variable."""
+        if isinstance(term, str):
+            from relaff_drake.dc.parser import parse_single
+            term = parse_single(term, "term")
         rv, time = literal_time(term)
         ev = _evidence_keys(evidence)
         same = set(self.an.same)

@@ -1104,6 +1104,15 @@ class VectorEngine:
                 out[:] = -np.inf
         return out
 
+    def _new_state(self, ps, pv, pd):
+        """Arrays for the next state (all undefined), static random variables carried over."""
+        V, n = len(self.state_names), pv.shape[1]
+        value, defined = np.zeros((V, n)), np.zeros((V, n), bool)
+        srows = [r for r, (ly, _g) in enumerate(self.state_names) if ly == "s" and r < pv.shape[0]]
+        if srows:
+            value[srows], defined[srows] = pv[srows], pd[srows]
+        return value, defined
+
     @staticmethod
     def _write(plan, R, value, defined, idx):
         for row, d, v in plan.writes:
@@ -1146,28 +1155,34 @@ class VectorEngine:
             raise DCError(f"step: actions must be {n} indices into the {len(self.actions)} action terms")
         evd = normalise_evidence(evidence)
         evk = frozenset(evd)
-        uniq = acts[:1] if single else np.unique(acts)
-        plans = {int(k): self._plan_step(int(k), evk) for k in uniq}
-        V = len(self.state_names)
-        value, defined = np.zeros((V, n)), np.zeros((V, n), bool)
-        srows = [r for r, (ly, _g) in enumerate(self.state_names) if ly == "s" and r < ps.value.shape[0]]
-        if srows:
-            value[srows], defined[srows] = ps.value[srows], ps.defined[srows]
-        logw = ps.log_weights.copy()
         evv = self._ev_values(evd)
-        if len(uniq) == 1:
-            plan = plans[int(uniq[0])]
+        if not single and n and (acts == acts[0]).all():
+            single = True
+        if single:
+            plan = self._plan_step(int(acts[0]), evk)
+            value, defined = self._new_state(ps, ps.value, ps.defined)
             R = plan.run(Env(n, rng, ps.value, ps.defined, evv))
             self._write(plan, R, value, defined, slice(None))
-            logw += self._logw(plan, R, n)
+            logw = ps.log_weights + self._logw(plan, R, n)
         else:
-            order = np.argsort(acts, kind="stable")
-            bounds = np.flatnonzero(np.diff(acts[order])) + 1
-            for idx in np.split(order, bounds):
-                plan = plans[int(acts[idx[0]])]
-                R = plan.run(Env(len(idx), rng, ps.value[:, idx], ps.defined[:, idx], evv))
-                self._write(plan, R, value, defined, idx)
-                logw[idx] += self._logw(plan, R, len(idx))
+            # sort the particles by action once so that each action's group is a contiguous slice
+            # (views, not copies); undo the permutation at the end
+            order = np.argsort(acts.astype(np.int32), kind="stable")
+            sorted_acts = acts[order]
+            bounds = np.concatenate(([0], np.flatnonzero(np.diff(sorted_acts)) + 1, [n]))
+            plans = {int(sorted_acts[lo]): self._plan_step(int(sorted_acts[lo]), evk) for lo in bounds[:-1]}
+            pv, pd = ps.value[:, order], ps.defined[:, order]
+            sv, sd = self._new_state(ps, pv, pd)
+            slw = np.zeros(n)
+            for lo, hi in zip(bounds[:-1], bounds[1:]):
+                plan = plans[int(sorted_acts[lo])]
+                R = plan.run(Env(hi - lo, rng, pv[:, lo:hi], pd[:, lo:hi], evv))
+                self._write(plan, R, sv, sd, slice(lo, hi))
+                slw[lo:hi] = self._logw(plan, R, hi - lo)
+            inv = np.empty(n, np.intp)
+            inv[order] = np.arange(n)
+            value, defined = sv[:, inv], sd[:, inv]
+            logw = ps.log_weights + slw[inv]
         for k in evd:
             row = self.state_index.get(k)
             if row is None:
