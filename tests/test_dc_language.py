@@ -128,3 +128,14 @@ def test_relaff_entry_point_runs(tmp_path):
     r = subprocess.run([sys.executable, "-m", "relaff_drake.cli", "query", str(FIX / "push_displ.dc"),
                         "--expect", "displ(o1)", "--samples", "1000"], capture_output=True, text=True)
     assert r.returncode == 0 and r.stdout.startswith("E(displ(o1)) = ")
+
+
+def test_time_suffixes_in_queries():
+    p = Program.from_text("x:0 ~ gaussian(0, 1). x:t+1 ~ val(Y) := x:t ~= X, Y is X + 10, action(go).")
+    for make in (VectorEngine, ReferenceEngine):
+        eng = make(p)
+        # at time 0, :0 and :t are the same time; evidence may name either
+        assert probability(eng, "x:0 ~= A, x:t ~= B, A =:= B", ["x:0 ~= 0.5"], n=20, seed=0) == 1.0
+        assert probability(eng, "x:t ~= X, X > 5", n=50, seed=0, actions=["go"]) == 1.0
+        with pytest.raises(DCError, match="refers to time 0"):
+            probability(eng, "x:0 ~= _", n=5, seed=0, actions=["go"])

@@ -133,5 +133,5 @@ _FreshVar = _Var("_V")
 def _check_evidence(engine, evidence) -> None:
     from relaff_drake.dc.check import check_use
     for (layer, g) in normalise_evidence(evidence):
-        check_use(engine.an, "value", g, None if layer == "s" else "t", {None, "t"}, f"evidence {g}", "query")
+        check_use(engine.an, "value", g, None if layer == "s" else "t", {None, "t", "0"}, f"evidence {g}", "query")
 

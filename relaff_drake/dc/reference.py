@@ -546,6 +546,7 @@ class ReferenceEngine:
         """(bool array, log-weight increments) of ``body`` at the particles' time; evidence on
         same-time variables is applied by likelihood weighting."""
         body = _as_body(body)
+        _check_time0(body, parts)
         ev = _evidence_keys(evidence)
         same = set(self.an.same)
         res, lw = np.zeros(len(parts.states), bool), np.zeros(len(parts.states))
@@ -565,6 +566,7 @@ class ReferenceEngine:
             from relaff_drake.dc.parser import parse_single
             term = parse_single(term, "term")
         rv, time = literal_time(term)
+        _check_time0((term,), parts)
         ev = _evidence_keys(evidence)
         same = set(self.an.same)
         vals, dfn, lw = np.zeros(len(parts.states)), np.zeros(len(parts.states), bool), np.zeros(len(parts.states))
@@ -623,6 +625,17 @@ def _action_list(actions, n):
     if isinstance(actions, (str, Struct, Atom)):
         actions = [actions] * n
     return [parse_single(a, "action") if isinstance(a, str) else a for a in actions]
+
+
+def _check_time0(body, parts) -> None:
+    """``:0`` in a query means time 0: refused once the particles are later (as in the vectorised engine)."""
+    t = parts.states[0].t if parts.states else 0
+    for g in body:
+        for _k, term, time, _n in walk(g):
+            if time == "0" and t > 0:
+                raise DCError(f"query: {term}:0 refers to time 0, but the particles are at a later time")
+            if time == "t+1":
+                raise DCError(f"query: {term}:t+1 cannot be used in a body or query")
 
 
 def _as_body(body) -> tuple:
