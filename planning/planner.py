@@ -1,0 +1,168 @@
+"""The flat Monte-Carlo planner of the paper's Algorithm 1 (section 5.3), vectorised.
+
+For each applicable first action a0, N_e episodes of d actions are sampled from the start state:
+a0, then the default policy, uniform over the actions applicable in each *sampled* state. The reward
+is the paper's r(s, a | G): -1 for acting in a state where the goal does not hold, 0 once it holds
+(the episode then stops). So
+
+    Q(s0, a0) = mean return = -E[min(T, d)],  T = the number of actions until the goal holds,
+
+Q = -1 when a0 alone reaches the goal, Q = -d when the goal is never reached within the horizon,
+and p_goal(a0) = P(T <= d), the goal holds after at most d actions. An episode whose sampled state
+has no applicable action cannot change any more: it pays -1 for each remaining step.
+
+All episodes of all first actions are one particle array on the vectorised DC engine: each step
+is one engine step (the engine groups particles by action), one goal query and one applicability
+query on the episodes still running.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from relaff_drake.dc import ParticleSet
+
+from planning.domain import Domain
+
+DEFAULT_EPISODES = 1000
+DEFAULT_HORIZON = 4
+
+
+@dataclass
+class PlanResult:
+    """A planning step's outcome.
+
+    Attributes:
+        q: first action -> Q estimate (in the domain's action order).
+        best: the argmax (the first in action order among equal Q), None without applicable actions.
+        p_goal: P(goal holds within the horizon | best first action); None without applicable actions.
+        p_goal_by_action: the same for every first action.
+        q_stderr: the standard error of each Q estimate.
+        goal_holds: the goal already holds in the start state (weighted majority of its particles).
+        seconds: wall time of the planning step.
+        episodes, horizon: N_e and d.
+    """
+
+    q: dict[str, float]
+    best: str | None
+    p_goal: float | None
+    p_goal_by_action: dict[str, float] = field(default_factory=dict)
+    q_stderr: dict[str, float] = field(default_factory=dict)
+    goal_holds: bool = False
+    seconds: float = 0.0
+    episodes: int = DEFAULT_EPISODES
+    horizon: int = DEFAULT_HORIZON
+
+    def to_json(self) -> dict:
+        """The CLI's JSON: {"q": {...}, "best": ..., "p_goal": ..., "seconds": ...}."""
+        return {"q": {a: round(v, 6) for a, v in self.q.items()}, "best": self.best,
+                "p_goal": None if self.p_goal is None else round(self.p_goal, 6),
+                "seconds": round(self.seconds, 6)}
+
+
+def uniform_choice(mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """For each row of a bool matrix (n, K) with at least one True, a column index drawn uniformly
+    among its True entries."""
+    n, k = mask.shape
+    counts = mask.sum(axis=1)
+    cols = np.flatnonzero(mask) % k  # the True columns, row after row
+    start = np.cumsum(counts) - counts  # where each row's entries begin in ``cols``
+    return cols[start + (rng.random(n) * counts).astype(np.intp)]
+
+
+def start_particles(domain: Domain, start: ParticleSet | None, rng: np.random.Generator) -> ParticleSet:
+    """The start state as particles: the scene's (one particle) or a belief's."""
+    return domain.engine.prior(1, rng) if start is None else start
+
+
+def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DEFAULT_EPISODES,
+         horizon: int = DEFAULT_HORIZON, rng: np.random.Generator | int = 0) -> PlanResult:
+    """One planning step (Algorithm 1).
+
+    Args:
+        domain: the assembled program and engine (planning.domain.build_domain).
+        start: the belief over the current state (particles, weighted), or None for the scene's
+            start coordinates. Episodes start from particles resampled by weight; a first action is
+            applicable when it is in at least half of the belief (by weight).
+        episodes: N_e, episodes per first action.
+        horizon: d, actions per episode (the first included).
+        rng: a Generator or a seed.
+    Returns:
+        The PlanResult.
+    """
+    if episodes < 1 or horizon < 1:
+        raise ValueError(f"episodes and horizon must be at least 1, got {episodes} and {horizon}")
+    t0 = time.perf_counter()
+    rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    eng = domain.engine
+    ps0 = start_particles(domain, start, rng)
+    w0 = ps0.weights()
+    _names, app0 = eng.applicable(ps0, domain.applicable_pattern, rng, actions=domain.action_terms)
+    first = np.flatnonzero(w0 @ app0 >= 0.5)
+    holds0, _ = eng.holds(ps0, domain.goal_query, rng)
+    goal_holds = bool(w0 @ holds0 >= 0.5)
+    if first.size == 0:
+        return PlanResult({}, None, None, goal_holds=goal_holds, seconds=time.perf_counter() - t0,
+                          episodes=episodes, horizon=horizon)
+
+    n = first.size * episodes
+    src = np.zeros(n, np.intp) if ps0.n == 1 else rng.choice(ps0.n, size=n, p=w0)
+    ps = ps0.take(src)
+    ps = ParticleSet(ps.t, ps.value, ps.defined, np.zeros(n))
+    live = np.arange(n)  # the episode each particle belongs to
+    ret = np.zeros(n)
+    reached = np.zeros(n, bool)
+    first_cols = np.repeat(first, episodes)
+    for t in range(horizon + 1):
+        ok, _ = eng.holds(ps, domain.goal_query, rng)
+        if ok.any():
+            reached[live[ok]] = True
+            ps, live = _keep(ps, live, ~ok)
+        if t == horizon or live.size == 0:
+            break
+        ret[live] -= 1.0  # acting in a state where the goal does not hold
+        if t == 0:
+            cols = first_cols[live]
+        else:
+            _names, app = eng.applicable(ps, domain.applicable_pattern, rng, actions=domain.action_terms)
+            stuck = ~app.any(axis=1)
+            if stuck.any():  # nothing can change any more: -1 for every remaining step
+                ret[live[stuck]] -= horizon - 1 - t
+                ps, live = _keep(ps, live, ~stuck)
+                app = app[~stuck]
+                if live.size == 0:
+                    break
+            cols = uniform_choice(app, rng)
+        ps = eng.step(ps, domain.action_index[cols], rng)
+
+    ret, reached = ret.reshape(first.size, episodes), reached.reshape(first.size, episodes)
+    qs, ps_goal = ret.mean(axis=1), reached.mean(axis=1)
+    ses = ret.std(axis=1, ddof=1) / np.sqrt(episodes) if episodes > 1 else np.full(first.size, np.nan)
+    names = [domain.actions[c] for c in first]
+    q = dict(zip(names, qs.tolist()))
+    p = dict(zip(names, ps_goal.tolist()))
+    se = dict(zip(names, ses.tolist()))
+    best = max(q, key=q.get)  # first maximum in action order
+    return PlanResult(q, best, p[best], p, se, goal_holds, time.perf_counter() - t0, episodes, horizon)
+
+
+def _keep(ps: ParticleSet, live: np.ndarray, mask: np.ndarray) -> tuple[ParticleSet, np.ndarray]:
+    idx = np.flatnonzero(mask)
+    return ps.take(idx), live[idx]
+
+
+def q_table(result: PlanResult) -> str:
+    """The Q table as a person reads it: best first, with standard errors and p_goal."""
+    if not result.q:
+        return "no applicable action"
+    rows = sorted(result.q, key=lambda a: (-result.q[a], a))
+    width = max(len("action"), *(len(a) for a in rows))
+    lines = [f"{'action':<{width}}  {'Q':>7}  {'±se':>6}  {'p_goal':>6}", "-" * (width + 25)]
+    for a in rows:
+        mark = "  <- best" if a == result.best else ""
+        lines.append(f"{a:<{width}}  {result.q[a]:7.3f}  {result.q_stderr.get(a, float('nan')):6.3f}  "
+                     f"{result.p_goal_by_action[a]:6.3f}{mark}")
+    return "\n".join(lines)
