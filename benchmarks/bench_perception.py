@@ -123,7 +123,7 @@ def main(argv=None) -> int:
 
     rng = np.random.default_rng(args.seed)
     noise_rng = np.random.default_rng(args.seed + 1)
-    records, timings, cpu, render_s = [], [], [], []
+    records, timings, cpu, render_s, evaluations = [], [], [], [], []
     load_before = os.getloadavg()[0]
     for k in range(args.scenes):
         scene = random_scene(rng, int(rng.integers(2, 7)), k)
@@ -137,6 +137,7 @@ def main(argv=None) -> int:
         perceiver = StereoPerceiver(images.rig, {o.id: o.color for o in scene.objects})
         runs = [perceiver.perceive(left, right) for _ in range(max(1, args.repeat))]
         result = runs[0]
+        evaluations.append(sum(f.evaluations for fits in result.candidates.values() for _, f in fits))
         timings.append(min((r.timings_ms for r in runs), key=lambda t: t["total"]))
         cpu.append(min((r.cpu_ms for r in runs), key=lambda t: t["total"]))
         for o in scene.objects:
@@ -203,7 +204,9 @@ def main(argv=None) -> int:
             print(f"| total, {n} objects | | | {np.mean(c):.1f} | {pct(c, 95):.1f} | {np.max(c):.1f} |")
     print(f"| (render both eyes incl. building the rig) | {1e3 * np.mean(render_s):.0f} | "
           f"{1e3 * pct(render_s, 95):.0f} | {1e3 * np.max(render_s):.0f} |")
-    print(f"\nload average (1 min) at start {load_before:.2f}, at end {os.getloadavg()[0]:.2f} on "
+    print(f"\nbox fit work: {np.sum(evaluations) / len(records):.1f} batched residual evaluations per object "
+          "(a load-free measure of the fit's cost)")
+    print(f"load average (1 min) at start {load_before:.2f}, at end {os.getloadavg()[0]:.2f} on "
           f"{os.cpu_count()} cores; CPU time counts every thread of the process")
     if args.json:
         Path(args.json).write_text(json.dumps(records, indent=1, default=float))

@@ -50,6 +50,7 @@ class BoxFit:
     cost_px: float            # root of the mean Huber cost per point: compares models
     cov_xy_cm2: np.ndarray    # 2x2 covariance of (x, y) from the fit's Jacobian
     n_points: int
+    evaluations: int = 0      # batched residual evaluations the fit took (its work, load-free)
 
 
 def box_corners_W(x, y, yaw_deg, dims_cm) -> np.ndarray:
@@ -215,8 +216,11 @@ def fit_box(eyes: list[EyeEvidence], dims_cm, x0: tuple[float, float, float], it
         return None
     residuals = _OutlineResiduals(eyes, dims_cm)
 
+    calls = [0]
+
     def evaluate(q):
         """Residuals and their Jacobian at pose q, in one batch of 4 poses."""
+        calls[0] += 1
         rb = residuals(np.vstack([q, q + np.diag(_STEPS)]))
         return rb[0], ((rb[1:] - rb[0]) / _STEPS[:, None]).T
 
@@ -238,7 +242,7 @@ def fit_box(eyes: list[EyeEvidence], dims_cm, x0: tuple[float, float, float], it
         if c_new < cost:
             p, r, J, cost, lam = p + step, r_new, J_new, c_new, max(lam / 5, 1e-6)
             tries += 1
-            if tries >= iterations or np.all(np.abs(step) < [5e-3, 5e-3, 5e-2]):
+            if tries >= iterations or np.all(np.abs(step) < [1e-2, 1e-2, 1e-1]):
                 break
         else:
             lam *= 10
@@ -251,7 +255,7 @@ def fit_box(eyes: list[EyeEvidence], dims_cm, x0: tuple[float, float, float], it
         cov = np.full((3, 3), np.inf)
     yaw = (p[2] + 90.0) % 180.0 - 90.0  # a box is the same turned by 180 degrees
     return BoxFit(float(p[0]), float(p[1]), float(yaw), tuple(dims_cm), rms,
-                  float(np.sqrt(2.0 * cost / len(r))), cov[:2, :2], n)
+                  float(np.sqrt(2.0 * cost / len(r))), cov[:2, :2], n, calls[0])
 
 
 def silhouette_mask(camera: PinholeCamera, fit: BoxFit, shape, offset=(0, 0)) -> np.ndarray:

@@ -33,6 +33,8 @@ MERGED_AREA_RATIO = 1.35    # region area / fitted silhouette area above which i
 POOR_FIT_PX = 1.5           # robust outline residual above which no catalogue box explains it
 GOOD_COST_PX = 0.6          # outline cost (BoxFit.cost_px) of a box that explains its region:
                             # right models score 0.2-0.4 px here, a wrong shape 0.9 px and more
+WRONG_BASIN_COST_PX = 1.5   # ... above which the fit is lost (a wrong yaw basin: 2 px and more);
+                            # a sibling of the right shape, a centimetre off, scores 0.4-0.9 px
 SIBLING_ITERATIONS = 3      # LM steps for the second model of a shape, from the first one's pose
 MIN_SIGMA_CM = 0.25         # the fit's own covariance ignores model and pixel-grid errors
 MAX_SIGMA_CM = 50.0         # "anywhere on the table": a degenerate fit says no more than that
@@ -71,7 +73,7 @@ class PerceptionResult:
     size_shape: dict[str, str | None] = field(default_factory=dict)  # shape from size alone
     fits: dict[str, BoxFit] = field(default_factory=dict)
     cpu_ms: dict[str, float] = field(default_factory=dict)  # process CPU time per stage (all threads)
-    candidates: dict[str, list[tuple[str, BoxFit]]] = field(default_factory=dict)  # every model fitted
+    candidates: dict[str, list[tuple[str, BoxFit]]] = field(default_factory=dict)  # every fit made
 
     def object(self, object_id: str) -> obs.ObservedObject:
         return next(o for o in self.objects if o.id == object_id)
@@ -237,21 +239,25 @@ class StereoPerceiver:
         """Fit the catalogue models of the shape seen; when none explains the outline well, fit
         the other shapes' models too; keep the model with the lowest outline cost.
 
-        A model whose sibling (same shape, a centimetre longer or shorter) already fits well starts
-        at the sibling's pose and needs a few steps; otherwise it starts at the triangulated
+        A model whose sibling (same shape, a centimetre longer or shorter) has found the object
+        starts at the sibling's pose and needs a few steps; otherwise it starts at the triangulated
         centroid with yaw 0 (the fit converges for |yaw| up to ~45 degrees) and, if that fit is
-        poor, again from a quarter turn.
+        lost, again from a quarter turn.
         """
-        def fit_model(name, good_sibling):
+        discarded = []  # fits from a second start that lost (kept to count the work)
+
+        def fit_model(name, sibling):
             dims = CATALOGUE[name].size_cm
-            if good_sibling is not None:
-                return fit_box(evidence, dims, (good_sibling.x, good_sibling.y, good_sibling.yaw_deg),
+            if sibling is not None:
+                return fit_box(evidence, dims, (sibling.x, sibling.y, sibling.yaw_deg),
                                iterations=SIBLING_ITERATIONS)
             f = fit_box(evidence, dims, (xy0[0], xy0[1], 0.0))
-            if f is None or f.cost_px > GOOD_COST_PX:
+            if f is None or f.cost_px > WRONG_BASIN_COST_PX:
                 g = fit_box(evidence, dims, (xy0[0], xy0[1], 90.0))
                 if g is not None and (f is None or g.cost_px < f.cost_px):
-                    f = g
+                    f, g = g, f
+                if g is not None:
+                    discarded.append((name, g))
             return f
 
         def fits_of(shapes):
@@ -259,8 +265,8 @@ class StereoPerceiver:
             for name, m in CATALOGUE.items():
                 if m.shape not in shapes:
                     continue
-                good = [f for n, f in out if CATALOGUE[n].shape == m.shape and f.cost_px <= GOOD_COST_PX]
-                f = fit_model(name, good[0] if good else None)
+                near = [f for n, f in out if CATALOGUE[n].shape == m.shape and f.cost_px <= WRONG_BASIN_COST_PX]
+                f = fit_model(name, near[0] if near else None)
                 if f is not None:
                     out.append((name, f))
             return out
@@ -268,7 +274,7 @@ class StereoPerceiver:
         fits = fits_of({shape_seen}) if shape_seen else []
         if not fits or min(f.cost_px for _, f in fits) > GOOD_COST_PX:
             fits += fits_of(set(SHAPES) - {shape_seen})
-        tried.extend(fits)
+        tried.extend(fits + discarded)
         if not fits:
             return None
         return min(fits, key=lambda nf: nf[1].cost_px)
