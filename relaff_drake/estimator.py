@@ -76,6 +76,7 @@ class Belief:
         ess: the effective sample size of the weights before resampling.
         update_id: a counter that grows with every update (systems use it to see a new belief).
         command_id: the executor command whose effect this belief includes (-1: none).
+        model_key: names the model the particles belong to (ParticleFilter.model_key).
     """
 
     particles: ParticleSet
@@ -87,6 +88,7 @@ class Belief:
     update_id: int = 0
     command_id: int = -1
     notes: tuple[str, ...] = field(default_factory=tuple)
+    model_key: tuple = ()
 
     def mean(self, object_id: str) -> tuple[float, float]:
         return self.objects[object_id].mean
@@ -146,16 +148,18 @@ class ParticleFilter:
         object_ids: the objects tracked (all must be state variables of the engine).
         n_particles: N.
         alpha: the p-value below which an observed effect counts as not predicted.
+        model_key: stamped on every Belief, so that a consumer can find the engine it belongs to.
     """
 
     def __init__(self, engine: VectorEngine, object_ids, n_particles: int = DEFAULT_PARTICLES,
-                 alpha: float = DEFAULT_ALPHA):
+                 alpha: float = DEFAULT_ALPHA, model_key: tuple = ()):
         if n_particles < 2:
             raise UserError(f"the particle filter needs at least 2 particles, got {n_particles}")
         self.engine = engine
         self.ids = list(object_ids)
         self.n = int(n_particles)
         self.alpha = float(alpha)
+        self.model_key = model_key
         # Rows of coordX / coordY per object: the filter reads and writes the engine's particle arrays.
         self._rows = {}
         for oid in self.ids:
@@ -273,7 +277,7 @@ class ParticleFilter:
                                           oid in obs, last, pvalues.get(oid))
         step = 0 if before is None else before.step + (action is not None)
         update_id = 0 if before is None else before.update_id + 1
-        return Belief(ps, objects, step, action, effect_ok, ess, update_id, command_id, notes)
+        return Belief(ps, objects, step, action, effect_ok, ess, update_id, command_id, notes, self.model_key)
 
 
 def _ground(text: str):

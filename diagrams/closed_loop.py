@@ -1,0 +1,430 @@
+"""The closed loop: perceive, update the belief, plan, act, until the goal holds or the budget is spent.
+
+    station (plant + scene graph + eyes) --> StereoPerception ------> AffordanceStateEstimator --> AffordancePlanner
+         ^            (or TruePerception with --perception truth)      (belief)                     | command
+         |                                                                                          v
+         +------------------------------- desired_state --------------------------------- ActionExecutor
+
+Every system is named (``station``, ``stereo_perception`` / ``true_perception``, ``perception_faults``,
+``affordance_state_estimator``, ``affordance_planner``, ``action_executor``). The estimator and the
+planner never read the simulator's state: only perception does (through the cameras, or the true
+poses for the ``truth`` ablation), and only this module's harness reads ground truth, to report.
+
+    from diagrams.closed_loop import LoopOptions, run_loop
+    result = run_loop(load_scene("scene.json"), load_goal(1), LoopOptions(perception="truth"))
+    result.success, result.actions, result.steps
+
+``run_episode(scene, goal, options)`` is the evaluation harness's entry point (`relaff eval
+--world physics`): it returns relaff_drake/evaluation/records.py's record.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from relaff_drake.errors import UserError
+from relaff_drake.observation import ObservedObject
+from relaff_drake.scene import Scene
+
+PERCEPTIONS = ("stereo", "truth")
+# The truth ablation reports exact poses with this sigma: the filter needs some spread.
+TRUTH_SIGMA_CM = 0.3
+# Perception counts as right (the paper's "perceptual skills success") within this of the truth.
+PERCEPTION_OK_CM = 2.0
+# Simulated time allowed per action (the executor normally ends one in 3-5 s) and for the start.
+TIME_PER_ACTION_S = 14.0
+START_TIME_S = 1.0
+# Where Meshcat's camera looks from and at (world frame, m): across the table towards the robot.
+CAMERA_W = (0.75, 1.25, 0.75)
+CAMERA_TARGET_W = (0.0, 0.25, 0.1)
+
+
+@dataclass(frozen=True)
+class LoopOptions:
+    """How to run the loop.
+
+    Attributes:
+        perception: "stereo" (the eyes) or "truth" (the true poses, for ablations).
+        max_actions: the action budget (the paper: 4).
+        episodes, horizon: the planner's N_e and d.
+        particles: the belief's particle count.
+        seed: every random number of the run (planner, filter, faults) derives from it.
+        model: the affordance program (default models/affordances/default.dc).
+        perception_noise_cm, missed_detection: perception faults (relaff_drake/evaluation/faults.py).
+    """
+
+    perception: str = "stereo"
+    max_actions: int = 4
+    episodes: int = 1000
+    horizon: int = 4
+    particles: int = 1000
+    seed: int = 0
+    model: str | None = None
+    perception_noise_cm: float = 0.0
+    missed_detection: float = 0.0
+
+    def __post_init__(self):
+        if self.perception not in PERCEPTIONS:
+            raise UserError(f"--perception must be one of {', '.join(PERCEPTIONS)}, got {self.perception!r}")
+        if self.max_actions < 0:
+            raise UserError(f"--max-actions must be >= 0, got {self.max_actions}")
+
+
+@dataclass
+class LoopResult:
+    """What a closed-loop run did (table frame, cm).
+
+    Attributes:
+        success: the goal holds in the true final state.
+        reason: why the loop stopped: "goal" (the belief says the goal holds), "budget",
+            "no applicable action".
+        actions: the commanded actions in order; steps: the planner's decisions (LoopStep.to_dict()
+            plus, per step, the true poses at its snapshot under "truth").
+        initial, final: true poses {id: (x, y, yaw_deg)}; sim_seconds, wall_seconds.
+        motor_ok_steps: per action, whether its observed effect was one the model predicts;
+        perception_ok_steps: per snapshot, whether every object was seen within PERCEPTION_OK_CM.
+        record_path: the replay written, if any.
+    """
+
+    success: bool
+    reason: str | None
+    actions: list[str]
+    steps: list[dict]
+    initial: dict
+    final: dict
+    motor_ok_steps: list[bool]
+    perception_ok_steps: list[bool]
+    plan_seconds: list[float]
+    sim_seconds: float
+    wall_seconds: float
+    notes: list[str] = field(default_factory=list)
+    record_path: str | None = None
+
+    def to_json(self) -> dict:
+        def poses(d):
+            return {k: {"x": round(v[0], 2), "y": round(v[1], 2), "yaw_deg": round(v[2], 1)} for k, v in d.items()}
+
+        return {"success": self.success, "actions": self.actions, "steps": self.steps, "reason": self.reason,
+                "initial": poses(self.initial), "final": poses(self.final),
+                "motor_ok_steps": self.motor_ok_steps, "perception_ok_steps": self.perception_ok_steps,
+                "plan_seconds": [round(s, 4) for s in self.plan_seconds],
+                "sim_seconds": round(self.sim_seconds, 3), "wall_seconds": round(self.wall_seconds, 2),
+                "notes": self.notes, "record": self.record_path}
+
+
+# ---- perception stand-ins ---------------------------------------------------------------------------
+def _make_true_perception(plant, scene: Scene):
+    """TruePerception: the objects' true poses as ObservedObjects (the ``--perception truth`` ablation)."""
+    from pydrake.common.value import AbstractValue, Value
+    from pydrake.math import RigidTransform
+    from pydrake.systems.framework import LeafSystem
+
+    from relaff_drake.frames import world_to_table_xy, yaw_world_to_table
+
+    from perception.pipeline import expected_size_cm
+
+    bodies = {o.id: plant.GetBodyByName("body", plant.GetModelInstanceByName(o.id)).index() for o in scene.objects}
+    sizes = {o.id: expected_size_cm(o.model) for o in scene.objects}
+
+    class TruePerception(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.set_name("true_perception")
+            self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+            self.DeclareAbstractOutputPort("observed_objects", lambda: Value[object]([]), self._calc)
+
+        def _calc(self, context, output):
+            poses = self._poses.Eval(context)
+            out = []
+            for o in scene.objects:
+                X = poses[int(bodies[o.id])]
+                x, y = world_to_table_xy(*X.translation()[:2])
+                R = X.rotation().matrix()
+                yaw = float(yaw_world_to_table(float(np.arctan2(R[1, 0], R[0, 0]))))
+                yaw = (yaw + 90.0) % 180.0 - 90.0  # a box's yaw is defined modulo 180 degrees
+                out.append(ObservedObject(o.id, o.shape, float(x), float(y), yaw, sizes[o.id],
+                                          sigma_cm=TRUTH_SIGMA_CM, model=o.model))
+            output.set_value(out)
+
+    return TruePerception()
+
+
+def _make_perception_faults(noise_cm: float, missed: float, seed: int):
+    """PerceptionFaults: perception made worse (evaluation faults). The noise of a snapshot is drawn
+    from a generator seeded by the run seed and the snapshot's time, so the output is a function of
+    the context (cache-safe) and a run is reproducible."""
+    from pydrake.common.value import Value
+    from pydrake.systems.framework import LeafSystem
+
+    class PerceptionFaults(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.set_name("perception_faults")
+            self._in = self.DeclareAbstractInputPort("observed_objects", Value[object]([]))
+            self.DeclareAbstractOutputPort("observed_objects", lambda: Value[object]([]), self._calc)
+
+        def _calc(self, context, output):
+            rng = np.random.default_rng([seed, int(round(context.get_time() * 1000))])
+            out = []
+            for o in self._in.Eval(context):
+                if not o.detected:
+                    out.append(o)
+                elif missed and rng.random() < missed:
+                    out.append(ObservedObject.missing(o.id))
+                else:
+                    dx, dy = rng.normal(0.0, noise_cm, 2) if noise_cm else (0.0, 0.0)
+                    out.append(ObservedObject(o.id, o.shape, o.x + dx, o.y + dy, o.yaw_deg, o.size_cm, o.landmarks,
+                                              o.flags, float(np.hypot(o.sigma_cm, noise_cm)), o.model))
+            output.set_value(out)
+
+    return PerceptionFaults()
+
+
+# ---- the diagram ------------------------------------------------------------------------------------
+@dataclass
+class ClosedLoop:
+    """The built diagram and its named parts."""
+
+    diagram: object
+    station: object
+    perception: object
+    estimator: object
+    planner: object
+    executor: object
+    world: object  # planning.planner_system.WorldModel
+
+
+def build_closed_loop(scene: Scene, goal, options: LoopOptions, meshcat=None) -> ClosedLoop:
+    """The perceive-plan-act diagram for ``scene`` (its poses are the true start state).
+
+    Args:
+        scene: the world as it really is (the station is built from it; the robot's systems get only
+            the object ids and colours).
+        goal: a planning.goals.Goal.
+        options: LoopOptions.
+        meshcat: a Meshcat to draw the station into, or None.
+    """
+    from pydrake.systems.framework import DiagramBuilder
+
+    from diagrams.cameras import add_stereo_perception
+    from diagrams.estimator_system import AffordanceStateEstimator
+    from diagrams.run_action import motor_skills
+    from diagrams.station import MakeStation, StationScenario
+    from planning.action_executor import ActionExecutor
+    from planning.planner_system import AffordancePlanner, WorldModel
+
+    stereo = options.perception == "stereo"
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem(
+        "station", MakeStation(StationScenario(scene, seed=options.seed, cameras=stereo), meshcat))
+    colours = {o.id: o.color for o in scene.objects}
+    if stereo:
+        perception = add_stereo_perception(builder, station, colours)
+    else:
+        perception = builder.AddSystem(_make_true_perception(station.GetSubsystemByName("plant"), scene))
+        builder.Connect(station.GetOutputPort("plant.body_poses"), perception.get_input_port())
+    observed = perception.GetOutputPort("observed_objects")
+    if options.perception_noise_cm or options.missed_detection:
+        faults = builder.AddSystem(_make_perception_faults(options.perception_noise_cm, options.missed_detection,
+                                                           options.seed))
+        builder.Connect(observed, faults.get_input_port())
+        observed = faults.get_output_port()
+
+    world = WorldModel(goal, options.model, options.particles)
+    estimator = builder.AddSystem(AffordanceStateEstimator(world, colours, seed=options.seed + 1))
+    planner = builder.AddSystem(AffordancePlanner(world, options.max_actions, options.episodes, options.horizon,
+                                                  seed=options.seed + 2))
+    executor = builder.AddSystem(ActionExecutor(motor_skills()))
+
+    builder.Connect(observed, estimator.GetInputPort("observed_objects"))
+    builder.Connect(executor.GetOutputPort("status"), estimator.GetInputPort("executor_status"))
+    builder.Connect(planner.GetOutputPort("command"), estimator.GetInputPort("command"))
+    builder.Connect(estimator.GetOutputPort("belief"), planner.GetInputPort("belief"))
+    builder.Connect(executor.GetOutputPort("status"), planner.GetInputPort("executor_status"))
+    builder.Connect(planner.GetOutputPort("command"), executor.GetInputPort("command"))
+    builder.Connect(station.GetOutputPort("robot.state"), executor.GetInputPort("robot_state"))
+    builder.Connect(station.GetOutputPort("robot.hand_force"), executor.GetInputPort("hand_force"))
+    builder.Connect(executor.GetOutputPort("desired_state"), station.GetInputPort("robot.desired_state"))
+    builder.ExportOutput(planner.GetOutputPort("report"), "planner.report")
+    builder.ExportOutput(planner.GetOutputPort("done"), "planner.done")
+    builder.ExportOutput(estimator.GetOutputPort("belief"), "estimator.belief")
+    diagram = builder.Build()
+    diagram.set_name("closed_loop")
+    return ClosedLoop(diagram, station, perception, estimator, planner, executor, world)
+
+
+# ---- running it ----------------------------------------------------------------------------------------
+def true_goal_holds(goal, scene: Scene, poses: dict) -> bool:
+    """The harness's verdict: does the goal hold in the true state ``poses``?
+
+    Goals 1-4 use the evaluation's own statement of them (relaff_drake/evaluation/goals.py); a user's
+    goal file is evaluated by the DC program on the true coordinates and true shapes.
+    """
+    from relaff_drake.evaluation.goals import goal_holds
+
+    truth = scene.with_poses(poses)
+    number = _goal_number(goal)
+    if number is not None:
+        return goal_holds(number, truth)
+    return _dc_goal_on_truth(goal, truth)
+
+
+def _goal_number(goal):
+    from planning.goals import GOALS_DIR
+
+    try:
+        if goal.path.resolve().parent == GOALS_DIR.resolve() and goal.path.stem.startswith("goal"):
+            return int(goal.path.stem[4:])
+    except ValueError:
+        return None
+    return None
+
+
+def _dc_goal_on_truth(goal, truth: Scene) -> bool:
+    from relaff_drake.dc import Program, VectorEngine
+
+    program = Program()
+    program.clauses.extend(goal.program.clauses)
+    program.add_scene(truth)
+    eng = VectorEngine(program)
+    rng = np.random.default_rng(0)
+    ok, _ = eng.holds(eng.prior(1, rng), "goal:t", rng)
+    return bool(ok[0])
+
+
+def run_loop(scene: Scene, goal, options: LoopOptions = LoopOptions(), *, meshcat=None,
+             record_html: str | None = None, on_step=None) -> LoopResult:
+    """Run the closed loop on ``scene`` until the planner stops.
+
+    Args:
+        scene: the true start state.
+        goal: a planning.goals.Goal (checked against the perceived objects' shapes).
+        options: LoopOptions.
+        meshcat: draw into this Meshcat (live); with ``record_html`` the run is recorded and saved
+            as a standalone replay (Meshcat.StaticHtml()).
+        record_html: where to write the replay (a Meshcat is made if none is given).
+        on_step: called with each step's dict as soon as the planner has decided it (for printing).
+    Returns:
+        LoopResult.
+    """
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import EventStatus
+
+    from diagrams.station import object_poses_cm
+
+    if record_html is not None and meshcat is None:
+        from pydrake.geometry import Meshcat
+
+        meshcat = Meshcat()
+    t_wall = time.perf_counter()
+    loop = build_closed_loop(scene, goal, options, meshcat)
+    diagram = loop.diagram
+    plant = loop.station.GetSubsystemByName("plant")
+    simulator = Simulator(diagram)
+    root = simulator.get_mutable_context()
+    plant_context = plant.GetMyContextFromRoot(root)
+    estimator_context = loop.estimator.GetMyContextFromRoot(root)
+    report_port = diagram.GetOutputPort("planner.report")
+    done_port = diagram.GetOutputPort("planner.done")
+    initial = object_poses_cm(plant, plant_context, scene.ids)
+
+    snapshots: list[dict] = []  # truth and observations at each estimator snapshot (harness only)
+    seen_steps = [0]
+    last_snapshots = [0]
+
+    def monitor(context):
+        st = loop.estimator._st(estimator_context)
+        if st.snapshots != last_snapshots[0]:
+            last_snapshots[0] = st.snapshots
+            truth = object_poses_cm(plant, plant_context, scene.ids)
+            snapshots.append({"truth": truth, "belief": st.belief})
+        report = report_port.Eval(context)
+        while seen_steps[0] < len(report.steps):
+            if on_step is not None:
+                on_step(_step_dict(report.steps[seen_steps[0]], snapshots))
+            seen_steps[0] += 1
+        if done_port.Eval(context)[0] > 0.5:
+            return EventStatus.ReachedTermination(diagram, "loop finished")
+        return EventStatus.DidNothing()
+
+    simulator.set_monitor(monitor)
+    simulator.Initialize()
+    if meshcat is not None:
+        meshcat.SetCameraPose(np.array(CAMERA_W), np.array(CAMERA_TARGET_W))
+        meshcat.StartRecording()
+    t_end = START_TIME_S + TIME_PER_ACTION_S * (options.max_actions + 1)
+    simulator.AdvanceTo(t_end)
+    if meshcat is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+        if record_html is not None:
+            with open(record_html, "w") as f:
+                f.write(meshcat.StaticHtml())
+    report = report_port.Eval(root)
+    if not report.finished:
+        raise RuntimeError(f"the closed loop did not finish within {t_end:.0f} s of simulated time "
+                           f"({len(report.actions)} actions commanded)")
+    final = object_poses_cm(plant, plant_context, scene.ids)
+    steps = [_step_dict(s, snapshots) for s in report.steps]
+    motor_ok, perception_ok, notes = [], [], []
+    for i, snap in enumerate(snapshots):
+        b = snap["belief"]
+        notes.extend(b.notes)
+        perception_ok.append(_perception_ok(scene, b, snap["truth"]))
+        if i > 0:
+            motor_ok.append(bool(b.effect_predicted) and b.action is not None)
+    return LoopResult(true_goal_holds(goal, scene, final), report.reason, report.actions, steps, initial, final,
+                      motor_ok, perception_ok, [s.plan_seconds for s in report.steps if s.plan_seconds is not None],
+                      root.get_time(), time.perf_counter() - t_wall, notes, record_html)
+
+
+def _step_dict(step, snapshots) -> dict:
+    """A step as JSON, with the true poses at the snapshot it was decided on (one decision per
+    snapshot: step i was decided on snapshot i)."""
+    d = step.to_dict()
+    if step.index < len(snapshots):
+        d["truth"] = {k: [round(v[0], 2), round(v[1], 2)] for k, v in snapshots[step.index]["truth"].items()}
+    return d
+
+
+def _perception_ok(scene: Scene, belief, truth: dict) -> bool:
+    from perception.pipeline import expected_size_cm
+
+    for o in scene.objects:
+        est = belief.objects.get(o.id)
+        if est is None or not est.seen:
+            return False
+        obs = est.last_observation
+        if np.hypot(obs.x - truth[o.id][0], obs.y - truth[o.id][1]) > PERCEPTION_OK_CM:
+            return False
+        if obs.size_cm is not None and abs(obs.size_cm - expected_size_cm(o.model)) > PERCEPTION_OK_CM:
+            return False
+    return True
+
+
+def run_episode(scene: Scene, goal: int, options) -> dict:
+    """The evaluation harness's physics loop (relaff_drake/evaluation/loops.py).
+
+    Args:
+        scene: the start state; goal: 1-4; options: relaff_drake.evaluation.records.EpisodeOptions.
+    Returns:
+        The episode record (records.py): success, actions, motor_ok, perception_ok, plan_seconds,
+        motor_ok_steps, perception_ok_steps, steps, reason.
+    """
+    from planning.goals import load_goal
+
+    faults = options.faults
+    if faults.friction_range or faults.action_noise_cm:
+        raise UserError("the physics loop applies perception faults only (perception-noise, missed-detection); "
+                        "friction and action-noise are not implemented in the station yet")
+    loop_options = LoopOptions(perception=options.perception, max_actions=options.max_actions, seed=options.seed,
+                               perception_noise_cm=faults.perception_noise_cm,
+                               missed_detection=faults.missed_detection)
+    r = run_loop(scene, load_goal(goal), loop_options)
+    return {"success": r.success, "actions": r.actions, "motor_ok": all(r.motor_ok_steps),
+            "perception_ok": all(r.perception_ok_steps), "plan_seconds": r.plan_seconds,
+            "motor_ok_steps": r.motor_ok_steps, "perception_ok_steps": r.perception_ok_steps,
+            "steps": r.steps, "reason": r.reason, "sim_seconds": round(r.sim_seconds, 3)}

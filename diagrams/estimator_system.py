@@ -1,0 +1,109 @@
+"""AffordanceStateEstimator: the LeafSystem around the DC particle filter (relaff_drake/estimator.py).
+
+    observed_objects (abstract list[ObservedObject]) --> +---------------------------+
+    executor_status  (abstract ExecutionStatus)      --> | AffordanceStateEstimator  | --> belief (Belief or None)
+    command          (abstract ActionCommand or None)--> +---------------------------+
+
+It takes a perception snapshot (evaluates ``observed_objects``, which renders the eyes and runs
+stereo perception only then) at the first update, to start the belief, and again each time the
+executor has finished a command whose effect the belief does not include yet, ``settle_s`` after the
+executor reported it finished (a pushed box may still slide): it predicts with that command's action
+and weighs by the snapshot. A command the executor could not start (phase "unreachable") changed
+nothing: only the snapshot is folded in. The belief and the filter's generator are its abstract
+state, updated by a periodic unrestricted event; it never reads the simulator's state.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, replace
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.systems.framework import LeafSystem
+
+from planning.action_executor import ExecutionStatus
+from planning.planner_system import WorldModel
+from relaff_drake.estimator import Belief
+
+UPDATE_PERIOD_S = 0.05
+SETTLE_S = 0.3
+
+
+@dataclass(frozen=True)
+class _State:
+    belief: Belief | None = None
+    rng: np.random.Generator | None = None
+    finished_since: float | None = None  # when the executor was first seen finished with a new command
+    snapshots: int = 0
+
+
+class AffordanceStateEstimator(LeafSystem):
+    """The belief over the objects' coordinates from perception snapshots and executed actions.
+
+    Args:
+        world: the WorldModel shared with the AffordancePlanner (it builds the program for the
+            objects of the first snapshot).
+        colours: object id -> RGB (only to describe the perceived scene; not used for inference).
+        seed: the seed of the filter's generator.
+        settle_s: how long after an action ends the snapshot is taken.
+        period_s: how often it looks at its inputs.
+    """
+
+    def __init__(self, world: WorldModel, colours: dict | None = None, seed: int = 0,
+                 settle_s: float = SETTLE_S, period_s: float = UPDATE_PERIOD_S):
+        super().__init__()
+        self.set_name("affordance_state_estimator")
+        self.world = world
+        self.colours = dict(colours or {})
+        self.settle_s = float(settle_s)
+        self._observed = self.DeclareAbstractInputPort("observed_objects", Value[object]([]))
+        self._status = self.DeclareAbstractInputPort("executor_status", Value[object](ExecutionStatus()))
+        self._command = self.DeclareAbstractInputPort("command", Value[object](None))
+        self._state = self.DeclareAbstractState(Value[object](_State(rng=np.random.default_rng(seed))))
+        # The belief depends on the state alone (no direct feedthrough: no algebraic loop).
+        self.DeclareAbstractOutputPort("belief", lambda: Value[object](None), self._calc_belief,
+                                       prerequisites_of_calc={self.abstract_state_ticket(self._state)})
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
+
+    def _st(self, context) -> _State:
+        return context.get_abstract_state(self._state).get_value()
+
+    def _calc_belief(self, context, output):
+        output.set_value(self._st(context).belief)
+
+    def _update(self, context, state):
+        st = self._st(context)
+        new = self.step(st, context)
+        if new is not st:
+            state.get_mutable_abstract_state(self._state).set_value(new)
+
+    def step(self, st: _State, context) -> _State:
+        t = context.get_time()
+        if st.belief is None:
+            observations = self._observed.Eval(context)
+            scene = WorldModel.believed_scene(observations, self.colours)
+            domain, pf = self.world.get(scene)
+            rng = copy.deepcopy(st.rng)
+            return _State(pf.initialize(observations, rng), rng, None, st.snapshots + 1)
+        status: ExecutionStatus = self._status.Eval(context)
+        if not status.finished or status.command_id <= st.belief.command_id:
+            return st if st.finished_since is None else replace(st, finished_since=None)
+        if st.finished_since is None:
+            return replace(st, finished_since=t)
+        if t - st.finished_since < self.settle_s - 1e-9:
+            return st
+        command = self._command.Eval(context)
+        if command is None or command.command_id != status.command_id:
+            raise RuntimeError(f"estimator: the executor finished command {status.command_id} but the "
+                               f"command input holds {None if command is None else command.command_id}")
+        action = None if status.phase == "unreachable" else str(command.action)
+        observations = self._observed.Eval(context)
+        _domain, pf = self.world.lookup(st.belief)
+        rng = copy.deepcopy(st.rng)
+        belief = pf.update(st.belief, action, observations, rng, command_id=command.command_id)
+        if action is None:
+            belief = replace(belief, notes=belief.notes + (f"{command.action} was not executed: "
+                                                           f"{'; '.join(status.notes) or 'unreachable'}",))
+        return _State(belief, rng, None, st.snapshots + 1)
+
