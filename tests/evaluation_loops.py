@@ -56,3 +56,11 @@ def crashing_loop(scene, goal, options):
     if options.scene_index == 2:
         os._exit(3)
     return seeded_loop(scene, goal, options)
+
+
+def perception_faults_only_loop(scene, goal, options):
+    """A loop that applies only the perception faults, and says so."""
+    return seeded_loop(scene, goal, options)
+
+
+perception_faults_only_loop.supported_faults = {"perception_noise_cm", "missed_detection"}

@@ -50,6 +50,8 @@ def test_eval_refuses_a_malformed_scene_list_naming_the_scene(tmp_path, capsys):
     (["--episode-fn", "nosuchmodule:run"], "no module 'nosuchmodule'"),
     (["--episode-fn", "evaluation_loops:nothing"], "evaluation_loops has no function 'nothing'"),
     (["--episode-fn", "evaluation_loops"], "expected MODULE:FUNCTION"),
+    (["--episode-fn", "evaluation_loops:perception_faults_only_loop", "--faults", "friction=0.3,missed-detection=0.1"],
+     "perception_faults_only_loop does not apply friction_range (it applies: missed_detection, perception_noise_cm)"),
 ])
 def test_eval_refuses_bad_options(scene_list, tmp_path, capsys, args, message):
     assert main(["eval", "--scenes", str(scene_list), *args, "--out", str(tmp_path / "r")]) == 2

@@ -59,7 +59,7 @@ def _command(args) -> list[str]:
 
 def run(args) -> int:
     from relaff_drake.evaluation.faults import parse_faults
-    from relaff_drake.evaluation.loops import resolve_episode_fn
+    from relaff_drake.evaluation.loops import check_faults, resolve_episode_fn
     from relaff_drake.evaluation.resultdir import load_result_dir, write_results
     from relaff_drake.evaluation.runner import EPISODES_FILE, RunConfig, run_episodes
     from relaff_drake.evaluation.tables import table8
@@ -79,6 +79,7 @@ def run(args) -> int:
             raise UserError(f"--perfect-world {args.perfect_world}: that folder is a {perfect.world}-world run, "
                             "not a model-world one")
     episode_fn = resolve_episode_fn(args.world, args.episode_fn)
+    check_faults(episode_fn, faults)
     out = Path(args.out)
     try:
         records = run_episodes(scenes, episode_fn, out, config=config, workers=args.workers,

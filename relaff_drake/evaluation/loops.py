@@ -8,11 +8,17 @@ of Drake or the planner itself:
 
 ``options`` is a `records.EpisodeOptions`; the dict is the episode record of `records.py`.
 ``--episode-fn MODULE:FUNCTION`` runs any other function of that signature (a user's own loop).
+
+A loop that applies only some faults says which by an attribute on the function,
+``run_episode.supported_faults = {"perception_noise_cm", "missed_detection"}`` (names of
+`faults.Faults` fields); `relaff eval --faults` then refuses the others before running anything,
+instead of recording every episode as a failure.
 """
 
 from __future__ import annotations
 
 import importlib
+from dataclasses import fields
 
 from relaff_drake.errors import UserError
 
@@ -43,3 +49,20 @@ def resolve_episode_fn(world: str, spec: str | None = None):
         raise UserError(f"cannot evaluate: {module_name} has no function {fn_name!r} "
                         f"(expected {target}(scene, goal, options) -> dict); nothing was run")
     return fn
+
+
+def check_faults(episode_fn, faults) -> None:
+    """Refuse faults the episode function declares it does not apply (see the module docstring).
+
+    Raises:
+        UserError: naming the unsupported faults and the supported ones.
+    """
+    supported = getattr(episode_fn, "supported_faults", None)
+    if supported is None:
+        return
+    asked = {f.name for f in fields(faults) if getattr(faults, f.name)}
+    missing = sorted(asked - set(supported))
+    if missing:
+        name = f"{episode_fn.__module__}.{episode_fn.__name__}"
+        raise UserError(f"--faults: {name} does not apply {', '.join(missing)} "
+                        f"(it applies: {', '.join(sorted(supported)) or 'no faults'}); nothing was run")
