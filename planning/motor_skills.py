@@ -27,20 +27,22 @@ from relaff_drake.scene import footprint_corners
 # Where the hand meets the object: height of the contact point above the table, and how far before
 # the landmark point the pre-action pose puts it (the paper's "pre-action position next to the object").
 CONTACT_HEIGHT_M = 0.05
-PRE_ACTION_GAP_CM = 1.0
+PRE_ACTION_GAP_CM = 2.0
 # The hand comes down onto the pre-action pose from this far above and behind it, and retreats so.
 APPROACH_LIFT_M = 0.10
 APPROACH_BACK_M = 0.03
 RELEASE_BACK_M = 0.02
 RETREAT_LIFT_M = 0.10
 # Two-arm push: hand centres spaced by the object's width less one hand, at least this (cm).
-TWO_ARM_MIN_SPACING_CM = 10.0
+TWO_ARM_MIN_SPACING_CM = 7.5
 HAND_WIDTH_CM = R.HAND_WIDTH_M * 100
 # Speeds: the stroke (hand, m/s) and joint-space moves (rad/s, the largest joint).
 STROKE_SPEED_M_S = 0.2
 JOINT_SPEED_RAD_S = 3.0
 MIN_SEGMENT_S = 0.3
 KNOT_SPACING_M = 0.02
+# Consecutive knots of a Cartesian line may differ by at most this in any joint (no branch jumps).
+MAX_KNOT_JUMP_RAD = 0.5
 # IK tolerances: contact point within 2 mm; the face normal within 30 degrees of the stroke
 # direction (tilted up or down) but turned at most 8 degrees sideways (a sideways turn strikes the
 # box with a corner and spins it); fingers within 10-12 degrees of level or of straight down, so
@@ -316,6 +318,8 @@ class MotorSkills:
                 p = starts[s.arm] + (ends[s.arm] - starts[s.arm]) * sv
                 sol = self.ik.solve(s.arm, s.kind, p, s.direction_W if keep_face else None, q, restarts=1,
                                     finger_mode=modes[s.arm])
+                if sol is None and keep_face:
+                    sol = self._from_map(s, p, q)
                 if sol is None:
                     if allow_short:
                         return Segment(name, np.array(times), np.array(knots), guarded), True
@@ -327,20 +331,41 @@ class MotorSkills:
             times.append(tau * duration)
         return Segment(name, np.array(times), np.array(knots), guarded), False
 
-    def _solve_start(self, s: HandStroke, q: np.ndarray) -> np.ndarray | None:
-        """IK for a stroke's pre-action pose: first from the reachability map's stored posture
-        there (so that the executor agrees with the action space), then from ``q`` with restarts."""
+    def _from_map(self, s: HandStroke, p_W: np.ndarray, q: np.ndarray) -> np.ndarray | None:
+        """IK at p_W started from the reachability map's posture there; refused if it jumps."""
         from planning.reachability import seed_posture
 
-        hx, hy = -s.start_W[0] * 100, s.start_W[1] * 100
-        seed7 = seed_posture(s.arm, s.kind, hx, hy)
+        seed7 = seed_posture(s.arm, s.kind, -p_W[0] * 100, p_W[1] * 100)
+        if seed7 is None:
+            return None
+        guess = q.copy()
+        guess[self.ik.arm_index[s.arm]] = seed7
+        sol = self.ik.solve(s.arm, s.kind, p_W, s.direction_W, guess, restarts=0)
+        if sol is None or np.max(np.abs(sol - q)) > MAX_KNOT_JUMP_RAD:
+            return None
+        return sol
+
+    def _solve_start(self, s: HandStroke, q: np.ndarray) -> np.ndarray | None:
+        """IK for a stroke's pre-action pose, in the finger mode that also reaches the stroke's end.
+
+        Starts from the reachability map's stored posture there when there is one (so that the
+        executor agrees with the action space), else from ``q``, with restarts.
+        """
+        from planning.reachability import seed_posture
+
+        seed7 = seed_posture(s.arm, s.kind, -s.start_W[0] * 100, s.start_W[1] * 100)
+        guess = q.copy()
         if seed7 is not None:
-            guess = q.copy()
             guess[self.ik.arm_index[s.arm]] = seed7
-            sol = self.ik.solve(s.arm, s.kind, s.start_W, s.direction_W, guess, restarts=0)
-            if sol is not None:
+        first = None
+        for mode in FINGER_MODES:
+            sol = self.ik.solve(s.arm, s.kind, s.start_W, s.direction_W, guess, restarts=2, finger_mode=mode)
+            if sol is None:
+                continue
+            first = first if first is not None else sol
+            if self.ik.solve(s.arm, s.kind, s.end_W, s.direction_W, sol, restarts=2, finger_mode=mode) is not None:
                 return sol
-        return self.ik.solve(s.arm, s.kind, s.start_W, s.direction_W, q)
+        return first
 
     def _joint_move(self, q0: np.ndarray, q1: np.ndarray, name: str, guarded: bool) -> Segment:
         dq = float(np.max(np.abs(q1 - q0)))
