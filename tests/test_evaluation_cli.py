@@ -1,5 +1,6 @@
 """`relaff eval` and `relaff report` as a user runs them."""
 
+import importlib.util
 import json
 
 import pytest
@@ -21,11 +22,15 @@ def scene_list(tmp_path):
 @pytest.mark.parametrize("world, missing", [("physics", "diagrams.closed_loop:run_episode"),
                                             ("model", "planning.model_world:run_episode")])
 def test_eval_refuses_until_the_loop_exists(scene_list, tmp_path, capsys, world, missing):
+    try:
+        found = importlib.util.find_spec(missing.split(":")[0]) is not None
+    except ModuleNotFoundError:
+        found = False
+    if found:  # the loop has landed (running it is the slow tests' job): this refusal no longer applies
+        pytest.skip(f"{missing} exists now")
     out = tmp_path / "run"
     code = main(["eval", "--scenes", str(scene_list), "--world", world, "--out", str(out)])
     err = capsys.readouterr().err
-    if code == 0:  # the loop has landed: then this refusal no longer applies
-        pytest.skip(f"{missing} exists now")
     assert code == 2 and missing in err and "nothing was run" in err
     assert not out.exists()
 
