@@ -3,6 +3,7 @@
     model program (affordances + transition.dc)      --model M.dc (default models/affordances/default.dc)
   + applicability clauses                            planning/applicability.dc (applicable(A):t)
   + goal clauses                                     planning/goals.py (goal:t)
+  + near/left/inshelf                                planning/goals/relations.dc (unless already included)
   + scene facts                                      object/1, shape/2, coordX/coordY:0
   + reachable/4 built-in                             the IK action spaces of planning/reachability.py
 
@@ -27,6 +28,8 @@ from planning.goals import Goal, check_goal
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_MODEL = ROOT / "models" / "affordances" / "default.dc"
 APPLICABILITY_DC = Path(__file__).resolve().parent / "applicability.dc"
+# near/left/inshelf: always part of the domain, so a user's goal file can use them without an include.
+RELATIONS_DC = Path(__file__).resolve().parent / "goals" / "relations.dc"
 APPLICABLE = "applicable(A):t"
 GOAL = "goal:t"
 # Object centres are looked up on this grid (cm) of precomputed action spaces: one index per particle
@@ -148,6 +151,8 @@ def build_domain(scene: Scene, goal: Goal, model: str | Path | None = None,
         if applicability is not None:
             program.add_file(applicability)
         program.clauses.extend(goal.program.clauses)
+        if not any(Path(c.source).resolve() == RELATIONS_DC for c in program.clauses if not c.source.startswith("<")):
+            program.add_file(RELATIONS_DC)
         program.add_scene(scene)
         engine = VectorEngine(program, registry=planning_registry(reachable))
         start = engine.prior(1, np.random.default_rng(0))

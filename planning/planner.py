@@ -37,7 +37,8 @@ class PlanResult:
 
     Attributes:
         q: first action -> Q estimate (in the domain's action order).
-        best: the argmax (the first in action order among equal Q), None without applicable actions.
+        best: the argmax; among equal Q the one with the higher p_goal, then the first in action order;
+            None without applicable actions.
         p_goal: P(goal holds within the horizon | best first action); None without applicable actions.
         p_goal_by_action: the same for every first action.
         q_stderr: the standard error of each Q estimate.
@@ -145,7 +146,7 @@ def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DE
     q = dict(zip(names, qs.tolist()))
     p = dict(zip(names, ps_goal.tolist()))
     se = dict(zip(names, ses.tolist()))
-    best = max(q, key=q.get)  # first maximum in action order
+    best = max(q, key=lambda a: (q[a], p[a]))  # equal Q: the likelier to reach the goal, then action order
     return PlanResult(q, best, p[best], p, se, goal_holds, time.perf_counter() - t0, episodes, horizon)
 
 
@@ -158,7 +159,7 @@ def q_table(result: PlanResult) -> str:
     """The Q table as a person reads it: best first, with standard errors and p_goal."""
     if not result.q:
         return "no applicable action"
-    rows = sorted(result.q, key=lambda a: (-result.q[a], a))
+    rows = sorted(result.q, key=lambda a: (-result.q[a], -result.p_goal_by_action[a]))  # stable: action order
     width = max(len("action"), *(len(a) for a in rows))
     lines = [f"{'action':<{width}}  {'Q':>7}  {'±se':>6}  {'p_goal':>6}", "-" * (width + 25)]
     for a in rows:

@@ -27,6 +27,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "validate": ("relaff_drake.commands.validate", "held-out RMSE, log-likelihood, coverage and region accuracy of a model"),
     "act": ("relaff_drake.commands.act", "simulate one action on a scene, print every object's pose before and after"),
     "reach": ("relaff_drake.commands.reach", "draw an arm's IK action space over the table (--regenerate rebuilds the maps)"),
+    "plan": ("relaff_drake.commands.plan", "one planning step on a scene: the Q table of Algorithm 1 and the best action"),
 }
 
 

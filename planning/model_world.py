@@ -1,0 +1,111 @@
+"""The paper's "perfect world" (section 6.3): the closed loop with the world replaced by the learned
+program itself. Each executed action's effect is one sample of the program's own transition model,
+and the robot sees the true coordinates (full observability), so the loop fails only where the
+planner does. `relaff eval --world model` runs this episode function:
+
+    run_episode(scene, goal, options) -> dict      (the record of relaff_drake/evaluation/records.py)
+
+Faults (`--faults`) that make sense here are applied to what the robot sees: ``perception-noise``
+(Gaussian noise on every observed centre) and ``missed-detection`` (an object not seen keeps its last
+observed coordinates). ``friction`` and ``action-noise`` act on the physics and are refused.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from relaff_drake.dc import ParticleSet
+from relaff_drake.evaluation.criteria import perception_ok as perception_within_tolerance
+from relaff_drake.scene import Scene
+
+from planning.domain import Domain, build_domain
+from planning.goals import Goal, load_goal
+from planning.planner import DEFAULT_EPISODES, DEFAULT_HORIZON, plan
+
+
+def coordinate_rows(domain: Domain) -> dict[str, tuple[int, int]]:
+    """object id -> (row of coordX, row of coordY) in the engine's particle arrays."""
+    index = {name: i for i, name in enumerate(domain.engine.state_text())}
+    return {oid: (index[f"coordX({oid}):t"], index[f"coordY({oid}):t"]) for oid in domain.scene.ids}
+
+
+def coordinates(domain: Domain, ps: ParticleSet, k: int = 0) -> dict[str, tuple[float, float]]:
+    """The (x, y) cm of every object in particle ``k``."""
+    return {oid: (float(ps.value[rx, k]), float(ps.value[ry, k]))
+            for oid, (rx, ry) in coordinate_rows(domain).items()}
+
+
+def with_coordinates(domain: Domain, ps: ParticleSet, coords: dict[str, tuple[float, float]]) -> ParticleSet:
+    """A one-particle copy of ``ps``'s first particle with the objects moved to ``coords``."""
+    out = ps.take(np.array([0]))
+    for oid, (rx, ry) in coordinate_rows(domain).items():
+        out.value[rx, 0], out.value[ry, 0] = coords[oid]
+    return out
+
+
+def _goal(goal) -> Goal:
+    return goal if isinstance(goal, Goal) else load_goal(int(goal))
+
+
+def run_episode(scene: Scene, goal, options, *, model: str | Path | None = None,
+                episodes: int = DEFAULT_EPISODES, horizon: int = DEFAULT_HORIZON) -> dict:
+    """One closed-loop episode in the model world.
+
+    Args:
+        scene: the start configuration.
+        goal: 1-4, or a planning.goals.Goal.
+        options: a relaff_drake.evaluation.records.EpisodeOptions (seed, max_actions, faults); an
+            ``options.model`` attribute, when present, names the affordance program.
+        model: the affordance program (default: ``options.model``, else models/affordances/default.dc).
+        episodes, horizon: the planner's N_e and d.
+    Returns:
+        The episode record: success, actions, motor_ok, perception_ok, plan_seconds,
+        motor_ok_steps, perception_ok_steps, and per step the chosen action, its Q and p_goal; the
+        reason the loop stopped ("goal", "budget", "no applicable action") and the final coordinates.
+    """
+    faults = options.faults
+    if faults.friction_range or faults.action_noise_cm:
+        raise ValueError("the model world has no physics: the faults friction and action-noise apply to "
+                         "--world physics only")
+    rng = np.random.default_rng(options.seed)
+    domain = build_domain(scene, _goal(goal), model or getattr(options, "model", None))
+    eng = domain.engine
+    truth = eng.prior(1, rng)  # the world's state: one particle
+    seen = coordinates(domain, truth)
+    sizes = {o.id: np.array(o.size_cm) for o in scene.objects}
+    actions, plan_seconds, steps, perception_steps = [], [], [], []
+    reason = "budget"
+    while True:
+        true_xy = coordinates(domain, truth)
+        snapshot = {}
+        for oid, xy in true_xy.items():  # what the robot sees (full observability unless faults)
+            if faults.detected(rng):
+                centre, size = faults.perturb_observation(xy, sizes[oid], rng)
+                seen[oid] = (float(centre[0]), float(centre[1]))
+                snapshot[oid] = (centre, size)
+        perception_steps.append(perception_within_tolerance(
+            snapshot, {oid: (np.array(xy), sizes[oid]) for oid, xy in true_xy.items()}))
+        believed = with_coordinates(domain, truth, seen)
+        if eng.holds(believed, domain.goal_query, rng)[0][0]:
+            reason = "goal"
+            break
+        if len(actions) >= options.max_actions:
+            break
+        t0 = time.perf_counter()
+        result = plan(domain, believed, episodes=episodes, horizon=horizon, rng=rng)
+        plan_seconds.append(round(time.perf_counter() - t0, 6))
+        if result.best is None:
+            reason = "no applicable action"
+            break
+        steps.append({"action": result.best, "q": round(result.q[result.best], 4),
+                      "p_goal": round(result.p_goal, 4), "applicable": len(result.q)})
+        actions.append(result.best)
+        truth = eng.step(truth, result.best, rng)  # the effect: a sample of the model itself
+    success = bool(eng.holds(truth, domain.goal_query, rng)[0][0])
+    return {"success": success, "actions": actions, "motor_ok": True, "perception_ok": all(perception_steps),
+            "plan_seconds": plan_seconds, "motor_ok_steps": [True] * len(actions),
+            "perception_ok_steps": perception_steps, "steps": steps, "stop_reason": reason,
+            "final": {oid: [round(x, 3), round(y, 3)] for oid, (x, y) in coordinates(domain, truth).items()}}

@@ -1,0 +1,170 @@
+"""The flat Monte-Carlo planner (Algorithm 1) on hand-made programs whose Q table is known.
+
+Rewards: -1 for each action taken in a state where the goal does not hold, so Q = -(actions until
+the goal holds), capped at the horizon d; p_goal = P(goal within d actions).
+"""
+
+import numpy as np
+import pytest
+
+from planning.domain import build_domain
+from planning.goals import load_goal
+from planning.planner import plan, q_table, uniform_choice
+from relaff_drake.scene import parse_scene
+
+# One object. tap right/left move it by exactly +-10 in x; the pushes are applicable only at the start
+# (x < 5, y < 40): push(o1,right,25) moves it 25 cm away, push(o1,left,25) sends it to y > 70, where
+# nothing is applicable any more.
+LINE_WORLD = """
+:- include('{transition}').
+displX(O):t ~ val(10) := action(tap(O, right, 10)).
+displX(O):t ~ val(-10) := action(tap(O, left, 10)).
+displY(O):t ~ val(25) := action(push(O, right, 25)).
+displY(O):t ~ val(50) := action(push(O, left, 25)).
+usable(O):t := object(O), coordY(O):t ~= Y, Y < 70.
+applicable(tap(O, right, 10)):t := usable(O):t.
+applicable(tap(O, left, 10)):t := usable(O):t, {left_tap}.
+at_start(O):t := coordX(O):t ~= X, X < 5, coordY(O):t ~= Y, Y < 40.
+applicable(push(O, right, 25)):t := usable(O):t, at_start(O):t.
+applicable(push(O, left, 25)):t := usable(O):t, at_start(O):t.
+"""
+TRANSITION = "models/affordances/transition.dc"
+
+
+def everywhere(arm, kind, x, y):
+    return np.ones(np.shape(x), bool)
+
+
+def make_domain(tmp_path, goal_text, left_tap="fail", x=0.0, y=30.0):
+    from pathlib import Path
+
+    model = tmp_path / "line_world.dc"
+    model.write_text(LINE_WORLD.format(transition=Path(TRANSITION).resolve(), left_tap=left_tap))
+    goal_file = tmp_path / "goal.dc"
+    goal_file.write_text(goal_text)
+    scene = parse_scene({"objects": [{"id": "o1", "model": "sprism_a", "x": x, "y": y}]}, "test")
+    return build_domain(scene, load_goal(goal_file=goal_file), model, applicability=None, reachable=everywhere)
+
+
+def test_two_step_goal_with_deterministic_effects_gives_exact_q(tmp_path):
+    # x > 15 needs two right taps. After the first action only the right tap is applicable (no left
+    # tap; pushes only in front of the shelf line), so every episode is the same and Q is exact.
+    d = make_domain(tmp_path, "goal:t := coordX(o1):t ~= X, X > 15.")
+    r = plan(d, episodes=50, horizon=4, rng=1)
+    assert r.q == {"tap(o1,right,10)": -2.0, "push(o1,right,25)": -3.0, "push(o1,left,25)": -4.0}
+    assert r.best == "tap(o1,right,10)" and r.p_goal == 1.0
+    assert r.p_goal_by_action == {"tap(o1,right,10)": 1.0, "push(o1,right,25)": 1.0, "push(o1,left,25)": 0.0}
+    assert all(se == 0.0 for se in r.q_stderr.values())
+    # Horizon 2: the push still needs three actions, so it misses the goal; the left push is stuck.
+    r2 = plan(d, episodes=20, horizon=2, rng=1)
+    assert r2.q == {"tap(o1,right,10)": -2.0, "push(o1,right,25)": -2.0, "push(o1,left,25)": -2.0}
+    assert r2.best == "tap(o1,right,10)"  # equal Q: the one that reaches the goal wins
+    assert r2.p_goal_by_action["push(o1,right,25)"] == 0.0
+
+
+def test_unreachable_goal_gives_minus_horizon(tmp_path):
+    d = make_domain(tmp_path, "goal:t := coordX(o1):t ~= X, X > 1000.")
+    for horizon in (1, 3, 4):
+        r = plan(d, episodes=30, horizon=horizon, rng=2)
+        assert set(r.q.values()) == {-float(horizon)}
+        assert r.p_goal == 0.0
+
+
+def test_goal_already_holding_gives_zero(tmp_path):
+    d = make_domain(tmp_path, "goal:t := coordX(o1):t ~= X, X < 5.")
+    r = plan(d, episodes=10, rng=0)
+    assert r.goal_holds and set(r.q.values()) == {0.0} and r.p_goal == 1.0
+
+
+def exact_q(x, y, first, goal, horizon, left_tap):
+    """Q by enumerating every policy branch of the line world (uniform over applicable actions)."""
+    moves = {"tap(o1,right,10)": (10, 0), "tap(o1,left,10)": (-10, 0), "push(o1,right,25)": (0, 25),
+             "push(o1,left,25)": (0, 50)}
+
+    def applicable(x, y):
+        if y >= 70:
+            return []
+        acts = ["tap(o1,right,10)"] + (["tap(o1,left,10)"] if left_tap else [])
+        return acts + (["push(o1,right,25)", "push(o1,left,25)"] if x < 5 and y < 40 else [])
+
+    def value(x, y, steps_left, action=None):
+        if goal(x, y):
+            return 0.0
+        if steps_left == 0:
+            return 0.0
+        acts = [action] if action else applicable(x, y)
+        if not acts:
+            return -float(steps_left)
+        return -1.0 + np.mean([value(x + moves[a][0], y + moves[a][1], steps_left - 1) for a in acts])
+
+    return value(x, y, horizon, first)
+
+
+def test_uniform_default_policy_matches_exact_enumeration(tmp_path):
+    # With the left tap applicable too, the policy is random: compare with the exact expectation.
+    d = make_domain(tmp_path, "goal:t := coordX(o1):t ~= X, X > 15.", left_tap="true")
+    r = plan(d, episodes=4000, horizon=4, rng=3)
+    assert len(r.q) == 4
+    for a, q in r.q.items():
+        want = exact_q(0.0, 30.0, a, lambda x, y: x > 15, 4, True)
+        assert abs(q - want) < 4 * r.q_stderr[a] + 1e-9, (a, q, want, r.q_stderr[a])
+    assert r.best == "tap(o1,right,10)"
+    assert q_table(r).splitlines()[2].startswith("tap(o1,right,10)")
+
+
+def test_planning_is_reproducible_under_a_seed(tmp_path):
+    d = make_domain(tmp_path, "goal:t := coordX(o1):t ~= X, X > 15.", left_tap="true")
+    a, b = plan(d, episodes=200, rng=7), plan(d, episodes=200, rng=7)
+    assert a.q == b.q and a.best == b.best
+    assert plan(d, episodes=200, rng=8).q != a.q
+
+
+def test_no_applicable_action(tmp_path):
+    d = make_domain(tmp_path, "goal:t := coordX(o1):t ~= X, X > 15.", y=70.0)
+    r = plan(d, episodes=10, rng=0)
+    assert r.q == {} and r.best is None and r.p_goal is None
+    assert q_table(r) == "no applicable action"
+    assert r.to_json()["best"] is None
+
+
+def test_uniform_choice_is_uniform_over_true_columns():
+    rng = np.random.default_rng(0)
+    mask = np.array([[True, False, True, True], [False, True, False, False], [True, True, True, True]])
+    picks = uniform_choice(np.repeat(mask, 4000, axis=0), rng).reshape(3, 4000)
+    assert set(picks[1]) == {1}
+    counts = [np.bincount(p, minlength=4) / 4000 for p in picks]
+    assert np.allclose(counts[0], [1 / 3, 0, 1 / 3, 1 / 3], atol=0.03)
+    assert np.allclose(counts[2], 0.25, atol=0.03)
+
+
+def test_belief_start_uses_its_particles(tmp_path):
+    # A belief split between x = 0 and x = 10 (weights 3:1): one right tap reaches x > 15 only from 10.
+    d = make_domain(tmp_path, "goal:t := coordX(o1):t ~= X, X > 15.")
+    ps = d.engine.prior(2, np.random.default_rng(0))
+    x, _defined = d.engine.get(ps, "coordX(o1):t")
+    x[:] = [0.0, 10.0]  # a view into the particles
+    ps.log_weights[:] = np.log([0.75, 0.25])
+    r = plan(d, ps, episodes=4000, horizon=4, rng=4)
+    # from x = 10: Q = -1; from x = 0: Q = -2 -> -1.75 expected
+    assert r.q["tap(o1,right,10)"] == pytest.approx(-1.75, abs=0.03)
+    assert r.p_goal == 1.0
+
+
+@pytest.mark.parametrize("episodes, horizon", [(0, 4), (10, 0)])
+def test_bad_parameters(tmp_path, episodes, horizon):
+    d = make_domain(tmp_path, "goal:t := coordX(o1):t ~= X, X > 15.")
+    with pytest.raises(ValueError):
+        plan(d, episodes=episodes, horizon=horizon)
+
+
+def test_all_first_actions_share_one_particle_array(tmp_path, monkeypatch):
+    # Algorithm 1 vectorised: one engine step per depth for every episode of every first action; the
+    # episodes stuck after push(o1,left,25) (nothing applicable at y > 70) leave the array.
+    d = make_domain(tmp_path, "goal:t := coordX(o1):t ~= X, X > 1000.", left_tap="true")
+    sizes = []
+    real = d.engine.step
+    monkeypatch.setattr(d.engine, "step", lambda ps, a, rng, **k: sizes.append(ps.n) or real(ps, a, rng, **k))
+    plan(d, episodes=100, horizon=3, rng=0)
+    assert sizes[:2] == [400, 300] and len(sizes) == 3 and sizes[2] < 300
+
+
