@@ -52,6 +52,7 @@ def test_eval_refuses_a_malformed_scene_list_naming_the_scene(tmp_path, capsys):
 @pytest.mark.parametrize("args, message", [
     (["--faults", "friction=2"], "--faults: friction=±2: the range must be below 1"),
     (["--max-actions", "0"], "max-actions must be at least 1"),
+    (["--model", "nope.dc"], "--model nope.dc: no such file"),
     (["--episode-fn", "nosuchmodule:run"], "no module 'nosuchmodule'"),
     (["--episode-fn", "evaluation_loops:nothing"], "evaluation_loops has no function 'nothing'"),
     (["--episode-fn", "evaluation_loops"], "expected MODULE:FUNCTION"),

@@ -177,3 +177,14 @@ def test_ctrl_c_on_a_pool_run_keeps_finished_episodes_and_resume_completes(tmp_p
     assert [e["scene_index"] for e in results["episodes"]] == list(range(12))
     assert [c["command"].endswith("--resume --out " + str(tmp_path / "run"))
             for c in results["run"]["commands"]] == [False, True]
+
+
+def test_the_model_reaches_the_episode_and_is_part_of_the_run(scenes, tmp_path):
+    def model_of(scene, goal, options):
+        return dict(loops.seeded_loop(scene, goal, options), model_seen=options.model)
+
+    recs = run_episodes(scenes[:2], model_of, tmp_path, config=RunConfig(model="/m/a.dc"), workers=1, progress=False)
+    assert [r["model_seen"] for r in recs] == ["/m/a.dc", "/m/a.dc"]
+    with pytest.raises(UserError, match="settings differ"):
+        run_episodes(scenes[:2], model_of, tmp_path, config=RunConfig(model="/m/b.dc"), workers=1,
+                     progress=False, resume=True)

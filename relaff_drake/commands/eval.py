@@ -15,6 +15,8 @@ def add_arguments(parser) -> None:
                              "(the paper's perfect world)")
     parser.add_argument("--perception", choices=("stereo", "truth"), default="stereo",
                         help="stereo cameras, or the true poses (ablation)")
+    parser.add_argument("--model", default=None, metavar="M.dc",
+                        help="the affordance program to plan with (default: the loop's, models/affordances/default.dc)")
     parser.add_argument("--max-actions", type=int, default=4, help="action budget per episode (default 4)")
     parser.add_argument("--seed", type=int, default=0, help="run seed; each episode's seed derives from it "
                                                            "and the scene index")
@@ -42,6 +44,8 @@ def _command(args) -> list[str]:
     """The command line equivalent to this run, every setting spelled out (kept in run.json)."""
     cmd = ["relaff", "eval", "--scenes", args.scenes, "--world", args.world, "--perception", args.perception,
            "--max-actions", str(args.max_actions), "--seed", str(args.seed), "--timeout", f"{args.timeout:g}"]
+    if args.model:
+        cmd += ["--model", args.model]
     if args.faults:
         cmd += ["--faults", args.faults]
     if args.scheduler:
@@ -67,7 +71,10 @@ def run(args) -> int:
 
     faults = parse_faults(args.faults)
     config = RunConfig(seed=args.seed, max_actions=args.max_actions, world=args.world,
-                       perception=args.perception, faults=faults, timeout_s=args.timeout)
+                       perception=args.perception, faults=faults, timeout_s=args.timeout,
+                       model=str(Path(args.model).resolve()) if args.model else None)
+    if args.model and not Path(args.model).is_file():
+        raise UserError(f"--model {args.model}: no such file")
     scenes = load_scene_list(args.scenes)
     for i, s in enumerate(scenes):
         if s.goal is None:

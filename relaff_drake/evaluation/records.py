@@ -52,6 +52,8 @@ class EpisodeOptions:
         perception: "stereo" (the cameras) or "truth" (true poses, for ablations).
         faults: how the world is made harder than the model.
         scene_index: the scene's index in the list (for messages and file names).
+        model: the affordance program (.dc) to plan with; None: the loop's default
+            (models/affordances/default.dc).
     """
 
     seed: int
@@ -60,6 +62,7 @@ class EpisodeOptions:
     perception: str = "stereo"
     faults: Faults = field(default_factory=Faults)
     scene_index: int = 0
+    model: str | None = None
 
     def to_dict(self) -> dict:
         d = asdict(self)

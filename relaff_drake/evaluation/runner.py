@@ -65,6 +65,7 @@ class RunConfig:
     perception: str = "stereo"
     faults: Faults = field(default_factory=Faults)
     timeout_s: float | None = None
+    model: str | None = None  # the affordance program; None: the loop's default
 
     def __post_init__(self):
         if self.world not in WORLDS:
@@ -84,7 +85,7 @@ class RunConfig:
     def options(self, scene_index: int) -> EpisodeOptions:
         return EpisodeOptions(seed=episode_seed(self.seed, scene_index), max_actions=self.max_actions,
                               world=self.world, perception=self.perception, faults=self.faults,
-                              scene_index=scene_index)
+                              scene_index=scene_index, model=self.model)
 
 
 def episode_seed(run_seed: int, scene_index: int) -> int:
