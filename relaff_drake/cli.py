@@ -28,6 +28,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "act": ("relaff_drake.commands.act", "simulate one action on a scene, print every object's pose before and after"),
     "reach": ("relaff_drake.commands.reach", "draw an arm's IK action space over the table (--regenerate rebuilds the maps)"),
     "plan": ("relaff_drake.commands.plan", "one planning step on a scene: the Q table of Algorithm 1 and the best action"),
+    "run": ("relaff_drake.commands.run", "the closed loop in physics: perceive, plan, act until the goal holds"),
+    "demo": ("relaff_drake.commands.demo", "the closed loop on a three-object scene, goal 2, with Meshcat and a saved replay"),
 }
 
 

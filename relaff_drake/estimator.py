@@ -59,6 +59,8 @@ class ObjectEstimate:
         return {"id": self.id, "x": round(self.mean[0], 2), "y": round(self.mean[1], 2),
                 "std_x": round(float(np.sqrt(self.cov[0, 0])), 3), "std_y": round(float(np.sqrt(self.cov[1, 1])), 3),
                 "seen": self.seen,
+                "seen_x": round(self.last_observation.x, 2) if self.seen else None,
+                "seen_y": round(self.last_observation.y, 2) if self.seen else None,
                 "effect_pvalue": None if self.effect_pvalue is None else round(self.effect_pvalue, 4)}
 
 
