@@ -125,7 +125,8 @@ def test_registered_vectorised_predicate():
     ps = eng.prior(10_000, rng)
     names, m = eng.applicable(ps, "ok(A):t", rng)
     assert names == ["left", "right"] and (m.sum(axis=1) == 1).all()
-    assert abs(m[:, 1].mean() - 0.5) < 0.03 and (10_000,) in calls
+    # called once per action argument and block of particles, with one value per particle
+    assert abs(m[:, 1].mean() - 0.5) < 0.03 and sum(c[0] for c in calls) == 2 * 10_000
     ref = ReferenceEngine(p, registry=reg)
     assert abs(probability(ref, "ok(right):t", n=600, seed=1) - 0.5) < 0.08
 
@@ -204,3 +205,12 @@ def test_engines_agree_on_random_tap_scenes(seed):
     pv = vec.holds(vp, "left(o1, o2):t", r)[0].mean()
     pr = ref.holds(rp, "left(o1, o2):t", r)[0].mean()
     assert abs(pv - pr) < 4.5 * np.sqrt(max(pv * (1 - pv), 0.01) * (1 / nv + 1 / nr)), (acts, pv, pr)
+
+
+def test_vectorised_refuses_a_head_with_a_continuous_argument():
+    p = Program.from_text("x ~ gaussian(0, 1). y(X) ~ val(1) := x ~= X. h(X) := x ~= X.")
+    with pytest.raises(VectorizeError, match="continuous random values where a ground term is needed"):
+        VectorEngine(p)
+    # a deterministic predicate may return a random value: no grounding needed
+    q = Program.from_text("x ~ gaussian(0, 1). h(X) := x ~= X.")
+    assert abs(probability(VectorEngine(q), "h(X), X > 0", n=20_000, seed=0) - 0.5) < 0.02

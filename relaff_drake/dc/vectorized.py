@@ -165,6 +165,16 @@ class ParticleSet:
         return w / w.sum()
 
 
+# Plans run on blocks of at most this many particles: (CHUNK,) float arrays (64 KB) stay in cache and
+# on the allocator's heap; larger temporaries would be fresh pages, page-faulted on every operation.
+CHUNK = 8192
+
+
+def _chunks(lo: int, hi: int):
+    for a in range(lo, hi, CHUNK):
+        yield slice(a, min(a + CHUNK, hi))
+
+
 class Compiler:
     """Builds one plan. ctx: 'prior' | 'step' | 'eval'."""
 
@@ -1089,12 +1099,14 @@ class VectorEngine:
                if k[0] == "s" or functor_key(k[1]) in self.an.state_keys()}
         plan = self._plan_prior(frozenset(evd))
         V = len(self.state_names)
-        env = Env(n, rng, np.zeros((0, n)), np.zeros((0, n), bool), self._ev_values(evd))
-        R = plan.run(env)
-        value, defined = np.zeros((V, n)), np.zeros((V, n), bool)
-        self._write(plan, R, value, defined, slice(None))
-        logw = self._logw(plan, R, n) + self._missing_evidence(evd, defined)
-        return ParticleSet(0, value, defined, logw)
+        value, defined, logw = np.zeros((V, n)), np.zeros((V, n), bool), np.zeros(n)
+        evv = self._ev_values(evd)
+        for sl in _chunks(0, n):
+            m = sl.stop - sl.start
+            R = plan.run(Env(m, rng, np.zeros((0, m)), np.zeros((0, m), bool), evv))
+            self._write(plan, R, value, defined, sl)
+            logw[sl] = self._logw(plan, R, m)
+        return ParticleSet(0, value, defined, logw + self._missing_evidence(evd, defined))
 
     def _missing_evidence(self, evd, defined):
         out = np.zeros(defined.shape[1])
@@ -1161,9 +1173,12 @@ class VectorEngine:
         if single:
             plan = self._plan_step(int(acts[0]), evk)
             value, defined = self._new_state(ps, ps.value, ps.defined)
-            R = plan.run(Env(n, rng, ps.value, ps.defined, evv))
-            self._write(plan, R, value, defined, slice(None))
-            logw = ps.log_weights + self._logw(plan, R, n)
+            logw = ps.log_weights.copy()
+            for sl in _chunks(0, n):
+                m = sl.stop - sl.start
+                R = plan.run(Env(m, rng, ps.value[:, sl], ps.defined[:, sl], evv))
+                self._write(plan, R, value, defined, sl)
+                logw[sl] += self._logw(plan, R, m)
         else:
             # sort the particles by action once so that each action's group is a contiguous slice
             # (views, not copies); undo the permutation at the end
@@ -1176,9 +1191,11 @@ class VectorEngine:
             slw = np.zeros(n)
             for lo, hi in zip(bounds[:-1], bounds[1:]):
                 plan = plans[int(sorted_acts[lo])]
-                R = plan.run(Env(hi - lo, rng, pv[:, lo:hi], pd[:, lo:hi], evv))
-                self._write(plan, R, sv, sd, slice(lo, hi))
-                slw[lo:hi] = self._logw(plan, R, hi - lo)
+                for sl in _chunks(int(lo), int(hi)):
+                    m = sl.stop - sl.start
+                    R = plan.run(Env(m, rng, pv[:, sl], pd[:, sl], evv))
+                    self._write(plan, R, sv, sd, sl)
+                    slw[sl] = self._logw(plan, R, m)
             inv = np.empty(n, np.intp)
             inv[order] = np.arange(n)
             value, defined = sv[:, inv], sd[:, inv]
@@ -1195,8 +1212,13 @@ class VectorEngine:
         evd = {k: v for k, v in normalise_evidence(evidence).items()
                if k[0] == "c" and functor_key(k[1]) in self.an.same}
         plan = self._plan_eval(what, text, build, ps.t == 0, frozenset(evd))
-        R = plan.run(Env(ps.n, rng, ps.value, ps.defined, self._ev_values(evd)))
-        return plan, R, self._logw(plan, R, ps.n)
+        evv, runs, lw = self._ev_values(evd), [], np.zeros(ps.n)
+        for sl in _chunks(0, ps.n):
+            m = sl.stop - sl.start
+            R = plan.run(Env(m, rng, ps.value[:, sl], ps.defined[:, sl], evv))
+            runs.append((sl, m, R))
+            lw[sl] = self._logw(plan, R, m)
+        return plan, runs, lw
 
     def holds(self, ps: ParticleSet, body, rng: np.random.Generator, evidence=None):
         """Where ``body`` (text like "goal:t", or literals) holds: (bool (N,), log-weight increments (N,))
@@ -1205,8 +1227,11 @@ class VectorEngine:
 
         def build(cp):
             return cp.m_or([m for _s, m in cp.solve(goals, [({}, None)], "query")])
-        plan, R, lw = self._eval(ps, "holds", goals, build, rng, evidence)
-        return _mask(plan.result, R, ps.n), lw
+        plan, runs, lw = self._eval(ps, "holds", goals, build, rng, evidence)
+        out = np.zeros(ps.n, bool)
+        for sl, m, R in runs:
+            out[sl] = _mask(plan.result, R, m)
+        return out, lw
 
     def observe(self, ps: ParticleSet, evidence, rng: np.random.Generator) -> ParticleSet:
         """The particle filter's update: ``ps`` with log-weights increased by the log-likelihood of
@@ -1233,10 +1258,13 @@ class VectorEngine:
             if isinstance(v, Reg) and v.kind != "num" or (not isinstance(v, Reg) and not isinstance(v, Num)):
                 raise DCError(f"{t} has symbolic values; expectation needs numbers")
             return (d, v if isinstance(v, Reg) else float(v.value))
-        plan, R, lw = self._eval(ps, "value", t, build, rng, evidence)
+        plan, runs, lw = self._eval(ps, "value", t, build, rng, evidence)
         d, v = plan.result
-        vals = np.broadcast_to(np.asarray(_get(R, v), float), (ps.n,)).copy()
-        return vals, _mask(d, R, ps.n), lw
+        vals, dfn = np.zeros(ps.n), np.zeros(ps.n, bool)
+        for sl, m, R in runs:
+            vals[sl] = np.broadcast_to(np.asarray(_get(R, v), float), (m,))
+            dfn[sl] = _mask(d, R, m)
+        return vals, dfn, lw
 
     def applicable(self, ps: ParticleSet, pattern="applicable(A):t", rng=None, actions=None):
         """The applicability matrix.
@@ -1265,7 +1293,7 @@ class VectorEngine:
                         raise DCError(f"applicable: {pattern} leaves the action {g} unbound")
                     table.setdefault(g, []).append(m2)
             return [(g, cp.m_or(ms)) for g, ms in table.items()]
-        plan, R, _lw = self._eval(ps, "applicable", lit, build, rng or np.random.default_rng(0), None)
+        plan, runs, _lw = self._eval(ps, "applicable", lit, build, rng or np.random.default_rng(0), None)
         terms = [g for g, _m in plan.result]
         if actions is not None:
             cols = [parse_single(x, "action") if isinstance(x, str) else x for x in actions]
@@ -1275,7 +1303,8 @@ class VectorEngine:
         by = {g: m for g, m in plan.result}
         for j, g in enumerate(cols):
             if g in by:
-                mat[:, j] = _mask(by[g], R, ps.n)
+                for sl, m, R in runs:
+                    mat[sl, j] = _mask(by[g], R, m)
         return [str(g) for g in cols], mat
 
     def get(self, ps: ParticleSet, name):
