@@ -117,6 +117,8 @@ def main(argv=None) -> int:
     ap.add_argument("--json", help="write the per-object records here")
     ap.add_argument("--repeat", type=int, default=1,
                     help="perceive each frame this many times and keep the fastest (a shared machine)")
+    ap.add_argument("--disparity-scale", type=float, default=0.5,
+                    help="SGBM image downscaling (1.0: full resolution)")
     ap.add_argument("--noise", type=float, default=0.0,
                     help="add Gaussian noise of this standard deviation (grey levels) to both images")
     args = ap.parse_args(argv)
@@ -134,7 +136,8 @@ def main(argv=None) -> int:
         if args.noise > 0:
             left, right = (np.clip(im + noise_rng.normal(0, args.noise, im.shape), 0, 255).astype(np.uint8)
                            for im in (left, right))
-        perceiver = StereoPerceiver(images.rig, {o.id: o.color for o in scene.objects})
+        perceiver = StereoPerceiver(images.rig, {o.id: o.color for o in scene.objects},
+                                    disparity_scale=args.disparity_scale)
         runs = [perceiver.perceive(left, right) for _ in range(max(1, args.repeat))]
         result = runs[0]
         evaluations.append(sum(f.evaluations for fits in result.candidates.values() for _, f in fits))
@@ -159,9 +162,10 @@ def main(argv=None) -> int:
             print(f"  {k + 1}/{args.scenes} scenes", file=sys.stderr)
 
     print(f"# stereo perception: {args.scenes} scenes (seed {args.seed}), {len(records)} objects, "
-          f"640 x 480, camera rig, image noise sigma {args.noise:g}, times: fastest of {args.repeat}\n")
+          f"640 x 480, camera rig, image noise sigma {args.noise:g}, SGBM at scale "
+          f"{args.disparity_scale:g}, times: fastest of {args.repeat}\n")
     print("| objects | n | centre err median cm | p95 cm | within 2 cm | mean dx, dy cm | "
-          "centroid err median (paper) | shape right | flagged | missing |")
+          "centroid err median (paper) | shape right | flagged (clean: any flag; else its own) | missing |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for cat in ("clean", "occluded", "border", "hidden"):
         rs = [r for r in records if r["category"] == cat]
@@ -172,7 +176,9 @@ def main(argv=None) -> int:
         dx = np.mean([r["dx"] for r in rs if r["dx"] is not None]) if errs else float("nan")
         dy = np.mean([r["dy"] for r in rs if r["dy"] is not None]) if errs else float("nan")
         shape_ok = np.mean([r["shape_seen"] == r["shape"] for r in rs])
-        flagged = np.mean([bool(r["flags"]) for r in rs])
+        own_flag = {"occluded": "occluded", "border": "border", "hidden": "missing"}.get(cat)
+        # clean: any flag (a false alarm); otherwise the category's own flag
+        flagged = np.mean([bool(r["flags"]) if own_flag is None else own_flag in r["flags"] for r in rs])
         missing = np.mean([r["err"] is None for r in rs])
         within = np.mean([e <= 2.0 for e in errs]) if errs else float("nan")
         print(f"| {cat} | {len(rs)} | {pct(errs, 50):.3f} | {pct(errs, 95):.3f} | {100 * within:.1f}% | "

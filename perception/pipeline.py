@@ -23,7 +23,7 @@ from perception.box_fit import BoxFit, box_corners_W, eye_evidence, fit_box, sil
 from perception.camera import StereoRig
 from perception.landmarks import landmarks
 from perception.size_shape import MomentEllipse, paper_size_cm
-from perception.stereo import check_rectified, disparity, make_matcher, triangulate
+from perception.stereo import DISPARITY_IMAGE_SCALE, check_rectified, disparity, make_matcher, triangulate
 from relaff_drake import observation as obs
 from relaff_drake.catalogue import CATALOGUE, SHAPES
 from relaff_drake.frames import world_to_table_point
@@ -82,11 +82,13 @@ class PerceptionResult:
 class StereoPerceiver:
     """Perceives the objects it is told about (ids and colours) in pairs of images from ``rig``."""
 
-    def __init__(self, rig: StereoRig, colours: dict[str, tuple[float, float, float]]):
+    def __init__(self, rig: StereoRig, colours: dict[str, tuple[float, float, float]],
+                 disparity_scale: float = DISPARITY_IMAGE_SCALE):
         """
         Args:
             rig: the two eyes (intrinsics and world poses).
             colours: object id -> RGB colour in [0, 1], as in the scene.
+            disparity_scale: SGBM runs on the images downscaled by this (1.0: full resolution).
         Raises:
             ValueError: a colour that cannot be segmented, or eyes that are not rectified.
         """
@@ -95,7 +97,8 @@ class StereoPerceiver:
         self.ids = list(colours)
         self.classes = seg.colour_classes(colours)
         self.groups = seg.same_colour_groups(self.classes)
-        self.matcher = make_matcher()
+        self.disparity_scale = disparity_scale
+        self.matcher = make_matcher(disparity_scale)
 
     # -- stages -------------------------------------------------------------------------------
     def segment(self, rgb: np.ndarray) -> tuple[dict[str, seg.Region], set[str]]:
@@ -137,7 +140,7 @@ class StereoPerceiver:
                   "right": self._owner_image(right, right_rgb.shape[:2])}
         clock.lap("segment")
 
-        disp = disparity(left_rgb, right_rgb, self.matcher)
+        disp = disparity(left_rgb, right_rgb, self.matcher, self.disparity_scale)
         clock.lap("disparity")
 
         centroid_W = {}
