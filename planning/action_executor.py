@@ -53,6 +53,13 @@ class ExecutionStatus:
         return self.phase in ("idle", "done", "unreachable")
 
 
+class _Frozen(list):
+    """A list that Drake's abstract-state copies share instead of deep-copying (never mutated)."""
+
+    def __deepcopy__(self, memo):
+        return self
+
+
 @dataclass
 class _Mode:
     status: ExecutionStatus = field(default_factory=ExecutionStatus)
@@ -138,7 +145,7 @@ def _make_executor(skills: MotorSkills, force_threshold_n: float, q_initial):
             except ActionUnreachable as e:
                 return _Mode(ExecutionStatus(cmd.command_id, "unreachable", None, (str(e),)), q_hold=q_now.copy())
             return _Mode(ExecutionStatus(cmd.command_id, plan.segments[0].name, None, tuple(plan.notes)),
-                         plan.segments, [s.trajectory() for s in plan.segments], 0, t, None)
+                         _Frozen(plan.segments), _Frozen(s.trajectory() for s in plan.segments), 0, t, None)
 
         def _advance(self, m: _Mode, q_now, t, force, cmd) -> _Mode:
             seg = m.segments[m.index]
@@ -151,7 +158,7 @@ def _make_executor(skills: MotorSkills, force_threshold_n: float, q_initial):
                     strokes = hand_strokes(cmd.action, cmd.belief)
                     segs = self.skills.plan_retreat(q_now, strokes)
                     st = ExecutionStatus(m.status.command_id, "retreat", "approach", m.status.notes)
-                    return _Mode(st, segs, [s.trajectory() for s in segs], 0, t, None)
+                    return _Mode(st, _Frozen(segs), _Frozen(s.trajectory() for s in segs), 0, t, None)
                 st = ExecutionStatus(m.status.command_id, "done", "retreat", m.status.notes)
                 return _Mode(st, q_hold=q_now.copy())
             if elapsed < seg.duration:
