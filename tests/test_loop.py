@@ -1,0 +1,95 @@
+"""The closed loop in physics (diagrams/closed_loop.py) and `relaff run`."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("pydrake")
+
+from diagrams.closed_loop import LoopOptions, run_episode, run_loop  # noqa: E402
+from planning.goals import load_goal  # noqa: E402
+from relaff_drake.cli import main  # noqa: E402
+from relaff_drake.evaluation.records import EpisodeOptions, check_episode_result  # noqa: E402
+from relaff_drake.scene import parse_scene, save_scene  # noqa: E402
+
+MODEL = str(Path(__file__).parent / "fixtures" / "planner" / "paper_model.dc")
+# The paper's section 5.3 example: two small prisms at (10, 35) and (12, 55); Goal 1 (near).
+PAPER = parse_scene({"objects": [{"id": "o1", "model": "sprism_a", "x": 10, "y": 35},
+                                 {"id": "o2", "model": "sprism_b", "x": 12, "y": 55}]})
+
+
+def test_closed_loop_reaches_goal_1_on_two_objects():
+    steps = []
+    r = run_loop(PAPER, load_goal(1), LoopOptions(perception="truth", model=MODEL, episodes=300, seed=0),
+                 on_step=steps.append)
+    assert r.success and r.reason == "goal"
+    assert 1 <= len(r.actions) <= 2
+    # Every step was reported as it happened; the last is the stop on the goal.
+    assert [s["index"] for s in steps] == list(range(len(r.actions) + 1))
+    assert steps[-1]["action"] is None and steps[-1]["goal_belief"] >= 0.5
+    first = steps[0]
+    assert first["action"] == r.actions[0] and first["q"] == max(first["q_table"].values())
+    # The belief followed the objects: each decision's belief is within 1 cm of the truth.
+    for s in steps:
+        for o in s["belief"]["objects"]:
+            tx, ty = s["truth"][o["id"]]
+            assert abs(o["x"] - tx) < 1.0 and abs(o["y"] - ty) < 1.0, (s["index"], o, s["truth"])
+    # The objects really ended near each other (the harness's truth).
+    (x1, y1, _), (x2, y2, _) = r.final["o1"], r.final["o2"]
+    assert (x1 - x2) ** 2 + (y1 - y2) ** 2 < 100
+    assert len(r.motor_ok_steps) == len(r.actions) and len(r.perception_ok_steps) == len(r.actions) + 1
+    assert all(r.perception_ok_steps)  # truth perception is within 2 cm by construction
+
+
+def test_no_applicable_action_ends_cleanly(tmp_path, capsys):
+    # Far corners of the table: outside every arm's action space (planning/reachability.py).
+    scene = parse_scene({"objects": [{"id": "o1", "model": "sprism_a", "x": -46, "y": 70},
+                                     {"id": "o2", "model": "sprism_a", "x": 46, "y": 70}]})
+    path = tmp_path / "corners.json"
+    save_scene(scene, path)
+    code = main(["run", str(path), "--goal", "1", "--perception", "truth", "--model", MODEL, "--json"])
+    out = capsys.readouterr()
+    assert code == 0
+    result = json.loads(out.out)
+    assert result["success"] is False and result["actions"] == [] and result["reason"] == "no applicable action"
+    assert len(result["steps"]) == 1
+    assert "no applicable action" in out.err
+
+
+def test_bad_goal_and_missing_model_are_one_clear_line(tmp_path, capsys):
+    path = tmp_path / "paper.json"
+    save_scene(PAPER, path)
+    assert main(["run", str(path), "--goal", "2", "--model", MODEL]) == 2
+    err = capsys.readouterr().err
+    assert "bprism" in err and err.count("\n") == 1
+    assert main(["run", str(path), "--goal", "1", "--model", str(tmp_path / "nope.dc")]) == 2
+    assert "nope.dc: no such file" in capsys.readouterr().err
+    assert main(["run", str(path)]) == 2
+    assert "give a goal" in capsys.readouterr().err
+
+
+def test_run_episode_refuses_faults_it_cannot_apply():
+    from relaff_drake.errors import UserError
+    from relaff_drake.evaluation.faults import Faults
+
+    with pytest.raises(UserError, match="friction"):
+        run_episode(PAPER, 1, EpisodeOptions(seed=0, faults=Faults(friction_range=0.3)))
+
+
+@pytest.mark.slow
+def test_run_episode_with_stereo_perception_gives_a_valid_record(monkeypatch):
+    # The harness's entry point on the robot's eyes; the model is the fixture until default.dc ships.
+    import planning.domain as domain
+
+    monkeypatch.setattr(domain, "DEFAULT_MODEL", Path(MODEL))
+    rec = check_episode_result(run_episode(PAPER, 1, EpisodeOptions(seed=1, perception="stereo")))
+    assert rec["success"] is True and rec["actions"]
+    assert len(rec["motor_ok_steps"]) == len(rec["actions"])
+    assert len(rec["plan_seconds"]) == len(rec["actions"])
+    # The eyes put every centre within 2 cm of the truth at every snapshot. (perception_ok also
+    # checks the paper's size, which stereo overestimates for far prisms: not asserted here.)
+    for step in rec["steps"]:
+        for o in step["belief"]["objects"]:
+            tx, ty = step["truth"][o["id"]]
+            assert o["seen"] and abs(o["seen_x"] - tx) < 2 and abs(o["seen_y"] - ty) < 2

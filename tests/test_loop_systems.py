@@ -1,0 +1,155 @@
+"""The loop's own LeafSystems alone, with fixed inputs: AffordanceStateEstimator and AffordancePlanner."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pydrake")
+
+from pydrake.systems.analysis import Simulator  # noqa: E402
+
+from diagrams.estimator_system import SETTLE_S, AffordanceStateEstimator  # noqa: E402
+from planning.action_executor import ActionCommand, ExecutionStatus  # noqa: E402
+from planning.goals import load_goal  # noqa: E402
+from planning.motor_skills import ObjectBelief  # noqa: E402
+from planning.planner_system import AffordancePlanner, WorldModel  # noqa: E402
+from relaff_drake.actions import parse_action  # noqa: E402
+from relaff_drake.observation import ObservedObject  # noqa: E402
+
+MODEL = Path(__file__).parent / "fixtures" / "planner" / "paper_model.dc"
+
+
+def workspace(arm, kind, x, y):
+    """A stand-in action space (the IK maps are tested elsewhere): the paper's workspace."""
+    return (np.abs(np.asarray(x)) < 30) & (np.asarray(y) > 20) & (np.asarray(y) < 60)
+
+
+def nowhere(arm, kind, x, y):
+    return np.zeros(np.shape(x), bool)
+
+
+def obs(oid, x, y, shape="sprism", model="sprism_a", sigma=0.5):
+    return ObservedObject(oid, shape, x, y, 0.0, 11.3, sigma_cm=sigma, model=model)
+
+
+# The paper's section 5.3 example: two small prisms at (10, 35) and (12, 55).
+PAPER = [obs("o1", 10, 35), obs("o2", 12, 55)]
+
+
+def world(goal=1, reachable=workspace, particles=300):
+    return WorldModel(load_goal(goal), MODEL, particles, reachable=reachable)
+
+
+def test_estimator_alone_starts_then_folds_in_a_finished_action():
+    est = AffordanceStateEstimator(world(), seed=3)
+    ctx = est.CreateDefaultContext()
+    est.GetInputPort("observed_objects").FixValue(ctx, PAPER)
+    est.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus())
+    est.GetInputPort("command").FixValue(ctx, None)
+    sim = Simulator(est, ctx)
+    assert est.GetOutputPort("belief").Eval(ctx) is None
+    sim.AdvanceTo(0.01)  # the update at t = 0 takes the first snapshot
+    b0 = est.GetOutputPort("belief").Eval(ctx)
+    assert b0.step == 0 and b0.command_id == -1
+    assert abs(b0.mean("o1")[0] - 10) < 0.2 and abs(b0.mean("o2")[1] - 55) < 0.2
+
+    # An action is running: nothing changes.
+    tap = parse_action("tap(o1,right,10)")
+    cmd = ActionCommand(tap, ObjectBelief(10, 35, 0, (4, 8, 8)), 1)
+    est.GetInputPort("command").FixValue(ctx, cmd)
+    est.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus(1, "stroke"))
+    sim.AdvanceTo(1.0)
+    assert est.GetOutputPort("belief").Eval(ctx).update_id == b0.update_id
+
+    # It finished: after the settle time the snapshot is taken and the tap folded in.
+    est.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus(1, "done"))
+    est.GetInputPort("observed_objects").FixValue(ctx, [obs("o1", 20.4, 35.1), obs("o2", 12, 55)])
+    sim.AdvanceTo(1.0 + SETTLE_S / 2)
+    assert est.GetOutputPort("belief").Eval(ctx).command_id == -1  # still settling
+    sim.AdvanceTo(1.0 + SETTLE_S + 0.1)
+    b1 = est.GetOutputPort("belief").Eval(ctx)
+    assert b1.command_id == 1 and b1.step == 1 and b1.action == "tap(o1,right,10)"
+    assert b1.effect_predicted is True
+    assert abs(b1.mean("o1")[0] - 20.4) < 0.5
+
+    # An action the executor could not start: the snapshot alone is folded in.
+    cmd2 = ActionCommand(parse_action("push(o2,right,25)"), ObjectBelief(12, 55, 0, (4, 8, 8)), 2)
+    est.GetInputPort("command").FixValue(ctx, cmd2)
+    est.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus(2, "unreachable", None, ("no IK",)))
+    sim.AdvanceTo(2.5)
+    b2 = est.GetOutputPort("belief").Eval(ctx)
+    assert b2.command_id == 2 and b2.step == 1 and b2.action is None
+    assert any("was not executed: no IK" in n for n in b2.notes)
+    assert abs(b2.mean("o2")[1] - 55) < 0.5
+
+
+def planner_context(planner, belief, status=ExecutionStatus()):
+    ctx = planner.CreateDefaultContext()
+    planner.GetInputPort("belief").FixValue(ctx, belief)
+    planner.GetInputPort("executor_status").FixValue(ctx, status)
+    return ctx
+
+
+def first_belief(w, observations, seed=0):
+    scene = WorldModel.believed_scene(observations)
+    _domain, pf = w.get(scene)
+    return pf.initialize(observations, np.random.default_rng(seed))
+
+
+def test_planner_alone_commands_the_best_action_on_the_belief():
+    w = world()
+    planner = AffordancePlanner(w, episodes=200, seed=1)
+    ctx = planner_context(planner, first_belief(w, PAPER))
+    assert planner.GetOutputPort("command").Eval(ctx) is None
+    Simulator(planner, ctx).AdvanceTo(0.01)
+    cmd = planner.GetOutputPort("command").Eval(ctx)
+    report = planner.GetOutputPort("report").Eval(ctx)
+    assert cmd is not None and cmd.command_id == 1
+    step = report.steps[0]
+    assert str(cmd.action) == step.action and step.q == max(step.q_table.values())
+    # From (10, 35) and (12, 55) one push of o1 (15 cm) brings the two together: Goal 1 in one step.
+    assert step.q == pytest.approx(-1.0, abs=0.05) and step.p_goal > 0.95
+    assert cmd.action.obj == "o1" and cmd.action.kind == "push"
+    # The executor acts on the believed pose, the perceived yaw and the perceived model's size.
+    assert abs(cmd.belief.x - 10) < 0.3 and cmd.belief.size_cm == (4.0, 8.0, 8.0)
+    assert planner.GetOutputPort("done").Eval(ctx)[0] == 0.0
+    # It waits while the command runs (the executor has not reported it finished).
+    planner.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus(1, "approach"))
+    Simulator(planner, ctx).AdvanceTo(0.5)
+    assert len(planner.GetOutputPort("report").Eval(ctx).steps) == 1
+
+
+def test_planner_stops_on_goal_budget_and_no_applicable_action():
+    w = world()
+    near = [obs("o1", 10, 35), obs("o2", 12, 41)]  # already near each other
+    planner = AffordancePlanner(w, episodes=50)
+    ctx = planner_context(planner, first_belief(w, near))
+    Simulator(planner, ctx).AdvanceTo(0.01)
+    report = planner.GetOutputPort("report").Eval(ctx)
+    assert report.finished and report.reason == "goal" and report.actions == []
+    assert planner.GetOutputPort("done").Eval(ctx)[0] == 1.0
+    assert planner.GetOutputPort("command").Eval(ctx) is None
+
+    planner = AffordancePlanner(w, max_actions=0, episodes=50)
+    ctx = planner_context(planner, first_belief(w, PAPER))
+    Simulator(planner, ctx).AdvanceTo(0.01)
+    assert planner.GetOutputPort("report").Eval(ctx).reason == "budget"
+
+    w0 = world(reachable=nowhere)
+    planner = AffordancePlanner(w0, episodes=50)
+    ctx = planner_context(planner, first_belief(w0, PAPER))
+    Simulator(planner, ctx).AdvanceTo(0.01)
+    report = planner.GetOutputPort("report").Eval(ctx)
+    assert report.reason == "no applicable action" and planner.GetOutputPort("done").Eval(ctx)[0] == 1.0
+
+
+def test_world_model_believed_scene_and_bad_goal():
+    from relaff_drake.errors import UserError
+
+    scene = WorldModel.believed_scene([obs("o1", 1, 30), ObservedObject.missing("o2"),
+                                       ObservedObject("o3", "bprism", 5, 40, 10.0, 16, sigma_cm=1)])
+    assert scene.ids == ["o1", "o3"] and scene.object("o3").model == "bprism_a"
+    assert scene.object("o3").yaw_deg == 10.0
+    with pytest.raises(UserError, match="bprism"):
+        world(goal=2).get(WorldModel.believed_scene(PAPER))  # goal 2 names a bprism; none was seen
