@@ -214,3 +214,11 @@ def test_vectorised_refuses_a_head_with_a_continuous_argument():
     # a deterministic predicate may return a random value: no grounding needed
     q = Program.from_text("x ~ gaussian(0, 1). h(X) := x ~= X.")
     assert abs(probability(VectorEngine(q), "h(X), X > 0", n=20_000, seed=0) - 0.5) < 0.02
+
+
+def test_parameters_are_checked_only_where_the_clause_applies():
+    # v is -1 where c is false, but the gaussian's variance is only read where c is true
+    p = Program.from_text("c ~ bool(0.5). v ~ val(2) := c ~= true. v ~ val(-1) := c ~= false. "
+                          "x ~ gaussian(0, V) := c ~= true, v ~= V.")
+    for eng, n in ((VectorEngine(p), 20_000), (ReferenceEngine(p), 400)):
+        assert abs(probability(eng, "x ~= _", n=n, seed=0) - 0.5) < 0.08

@@ -765,7 +765,7 @@ class Compiler:
             eq = self.eq_value(ev_val, v, kind)
             return ev_val, params, self.fn(np.where, [eq, 0.0, -np.inf]) if isinstance(eq, Reg) else (0.0 if eq is None else -np.inf)
         if name in ("finite", "uniform", "bool"):
-            probs, values = self.finite_parts(name, args, s, where)
+            probs, values = self.finite_parts(name, args, s, where, mask)
             kind = "num" if all(isinstance(v, Num) for v in values) else "sym"
             table = np.array([float(v.value) if kind == "num" else float(self.eng.code(v)) for v in values])
             params = tuple(probs) + tuple(values)
@@ -807,10 +807,11 @@ class Compiler:
         if name == "gaussian" and isinstance(_walk(args[0], s), LList):
             raise VectorizeError(f"{where}: multivariate gaussian is not vectorised (use the reference engine)")
         params = [self.arith(a, s, where) for a in args]
-        if not any(isinstance(p, Reg) for p in params):
-            bi.check_numeric_params(name, params, where)
+        relevant = _CHECKED_PARAMS.get(name, ())
+        if not any(isinstance(params[j], Reg) for j in relevant):
+            bi.check_numeric_params(name, [0.0 if isinstance(p, Reg) else p for p in params], where)
         else:
-            self.runtime_param_check(name, params, where)
+            self.runtime_check(lambda ps: bi.check_numeric_params(name, ps, where), params, mask)
         if ev_val is not None:
             lp = self.fn(lambda x, *p: np.nan_to_num(bi.logpdf_numeric(name, list(p), x), nan=-np.inf),
                          [ev_val] + params)
@@ -846,20 +847,25 @@ class Compiler:
         target = float(v.value) if kind == "num" else float(self.eng.code(v))
         return self.fn(lambda x, t: np.isclose(x, t, rtol=1e-9, atol=1e-9), [ev_reg, target], "bool")
 
-    def runtime_param_check(self, name, params, where):
-        """Parameters that vary per particle are checked when the plan runs (on every particle: a
-        program whose parameters are invalid anywhere is refused, as the reference would)."""
+    def runtime_check(self, check, params, mask):
+        """Parameters that vary per particle are checked when the plan runs, on the particles where the
+        clause applies (elsewhere the registers hold values of undefined inputs)."""
         pregs = [(j, p.i) for j, p in enumerate(params) if isinstance(p, Reg)]
         pbase = list(params)
+        mi = mask.i if isinstance(mask, Reg) else None
 
         def op(R, E):
+            sel = None if mi is None else np.broadcast_to(R[mi], (E.n,))
+            if sel is not None and not sel.any():
+                return
             ps = list(pbase)
             for j, i in pregs:
-                ps[j] = R[i]
-            bi.check_numeric_params(name, ps, where)
+                x = np.broadcast_to(R[i], (E.n,))
+                ps[j] = x if sel is None else x[sel]
+            check(ps)
         self.emit(op)
 
-    def finite_parts(self, name, args, s, where):
+    def finite_parts(self, name, args, s, where, mask=None):
         lst = _resolve(args[0], s)
         if name == "bool":
             p = self.arith(args[0], s, where)
@@ -882,15 +888,7 @@ class Compiler:
                                      "finite support known at grounding")
             values[i] = v
         if any(isinstance(p, Reg) for p in probs):
-            pregs = [(j, p.i) for j, p in enumerate(probs) if isinstance(p, Reg)]
-            pbase = list(probs)
-
-            def op(R, E):
-                ps = list(pbase)
-                for j, i in pregs:
-                    ps[j] = R[i]
-                bi.check_probabilities(ps, where)
-            self.emit(op)
+            self.runtime_check(lambda ps: bi.check_probabilities(ps, where), probs, mask)
         else:
             bi.check_probabilities(probs, where)
         return probs, values
@@ -921,6 +919,10 @@ class _Renamed:
 _PURE_BUILTINS = {("is", 2), ("=", 2), ("\\=", 2), ("==", 2), ("\\==", 2), ("<", 2), (">", 2), ("=<", 2),
                   (">=", 2), ("=:=", 2), ("=\\=", 2), ("between", 3), ("member", 2), ("length", 2),
                   ("true", 0), ("fail", 0), ("false", 0), (",", 2), ("\\+", 1), ("findall", 3)}
+
+
+# the parameters check_numeric_params looks at, per distribution
+_CHECKED_PARAMS = {"gaussian": (1,), "contUniform": (0, 1), "poisson": (0,), "beta": (0, 1), "gamma": (0, 1)}
 
 
 def _unwrap(t):
