@@ -64,3 +64,10 @@ def perception_faults_only_loop(scene, goal, options):
 
 
 perception_faults_only_loop.supported_faults = {"perception_noise_cm", "missed_detection"}
+
+
+def native_hang_loop(scene, goal, options):
+    """Scene 1 blocks in one C call (time.sleep), which no Python-level timeout interrupts."""
+    if options.scene_index == 1:
+        time.sleep(120)
+    return seeded_loop(scene, goal, options)

@@ -188,3 +188,15 @@ def test_the_model_reaches_the_episode_and_is_part_of_the_run(scenes, tmp_path):
     with pytest.raises(UserError, match="settings differ"):
         run_episodes(scenes[:2], model_of, tmp_path, config=RunConfig(model="/m/b.dc"), workers=1,
                      progress=False, resume=True)
+
+
+def test_an_episode_stuck_in_native_code_is_killed_in_the_pool(scenes, tmp_path):
+    start = time.monotonic()
+    recs = run_episodes(scenes[:4], loops.native_hang_loop, tmp_path, config=RunConfig(seed=2, timeout_s=0.5),
+                        workers=2, progress=False, hard_grace_s=1.0)
+    assert time.monotonic() - start < 30
+    assert recs[1]["status"] == "timeout" and "worker was killed" in recs[1]["error"]
+    assert [r["status"] for r in recs[:1] + recs[2:]] == ["ok", "ok", "ok"]
+    fresh = run_episodes(scenes[:4], loops.seeded_loop, tmp_path / "fresh", config=RunConfig(seed=2),
+                         workers=1, progress=False)
+    assert outcome([recs[i] for i in (0, 2, 3)]) == outcome([fresh[i] for i in (0, 2, 3)])

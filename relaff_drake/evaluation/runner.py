@@ -49,6 +49,9 @@ SCENES_FILE = "scenes.json"
 # A worker process that dies (a crash in native code) takes its episode with it; the episode is
 # retried alone, and recorded as a failure when it kills its worker this many times.
 MAX_WORKER_DEATHS = 2
+# An episode stuck in native code ignores the timeout's exception; in the process pool its worker
+# is killed once it is this long past the timeout (the other episodes in flight are run again).
+HARD_GRACE_S = 60.0
 
 
 class EpisodeTimeout(Exception):
@@ -156,9 +159,9 @@ def run_one(episode_fn: EpisodeFn, scene: Scene, options: EpisodeOptions, timeou
     return rec
 
 
-def _failure(scene_index: int, scene: Scene, options: EpisodeOptions, message: str) -> dict:
+def _failure(scene_index: int, scene: Scene, options: EpisodeOptions, message: str, status: str = "error") -> dict:
     return make_record(scene_index, options.seed, scene.name, scene.goal, len(scene.objects),
-                       result=None, status="error", error=message)
+                       result=None, status=status, error=message)
 
 
 def prepare_run_dir(out_dir: Path, scenes: list[Scene], config: RunConfig, resume: bool) -> list[dict]:
@@ -244,15 +247,24 @@ def _fresh_pool(ctx, workers: int, episode_fn) -> ProcessPoolExecutor:
     return pool
 
 
-def _run_pool(tasks, episode_fn, config, workers, progress):
+def _kill_workers(pool: ProcessPoolExecutor) -> None:
+    """Kill the pool's worker processes (the executor has no public way to stop a running task)."""
+    for proc in list(getattr(pool, "_processes", {}).values()):
+        proc.kill()
+
+
+def _run_pool(tasks, episode_fn, config, workers, progress, hard_grace_s=HARD_GRACE_S):
     """A process pool with at most ``workers`` episodes in flight, so that a dying worker is tied
     to the episodes it was running: those are retried, one at a time, in a pool that is known to
-    start; one that kills its worker MAX_WORKER_DEATHS times is recorded as a failure."""
+    start; one that kills its worker MAX_WORKER_DEATHS times is recorded as a failure. An episode
+    ``hard_grace_s`` past the timeout (stuck in native code) is recorded as timed out and its
+    worker killed."""
     pending = deque(tasks)
     deaths: Counter = Counter()
     ctx = multiprocessing.get_context("forkserver")
     pool = _fresh_pool(ctx, workers, episode_fn)
     inflight: dict = {}
+    started: dict = {}
     try:
         while pending or inflight:
             while pending and len(inflight) < workers:
@@ -261,17 +273,32 @@ def _run_pool(tasks, episode_fn, config, workers, progress):
                     break  # a suspect runs alone
                 task = pending.popleft()
                 try:
-                    inflight[pool.submit(run_one, episode_fn, task[1], task[2], config.timeout_s)] = task
+                    fut = pool.submit(run_one, episode_fn, task[1], task[2], config.timeout_s)
                 except BrokenProcessPool:  # a worker died since the last wait: its future tells whose
                     pending.appendleft(task)
                     break
+                inflight[fut], started[fut] = task, time.monotonic()
                 if suspect:
                     break
             if not inflight:  # broken with nothing in flight: start again
                 pool.shutdown(wait=True, cancel_futures=True)
                 pool = _fresh_pool(ctx, workers, episode_fn)
                 continue
-            finished, _ = wait(inflight, return_when=FIRST_COMPLETED)
+            finished, _ = wait(inflight, timeout=1.0 if config.timeout_s else None, return_when=FIRST_COMPLETED)
+            if not finished:
+                limit = config.timeout_s + hard_grace_s
+                hung = [f for f in inflight if time.monotonic() - started[f] > limit]
+                if hung:
+                    for f in hung:
+                        i, scene, options = inflight.pop(f)
+                        progress.add(_failure(i, scene, options, f"the episode ran {limit:g} s without returning "
+                                              "(stuck in native code?); its worker was killed", "timeout"))
+                    pending.extendleft(reversed(list(inflight.values())))  # innocent: run again, no death
+                    inflight.clear()
+                    _kill_workers(pool)
+                    pool.shutdown(wait=True, cancel_futures=True)
+                    pool = _fresh_pool(ctx, workers, episode_fn)
+                continue
             died = []
             for fut in finished:
                 task = inflight.pop(fut)
@@ -342,7 +369,7 @@ def _run_dask(tasks, episode_fn, config, client, progress):
 def run_episodes(scenes: list[Scene], episode_fn: EpisodeFn, out_dir: str | Path, *,
                  config: RunConfig = RunConfig(), workers: int | None = None, backend: str = "process",
                  scheduler: str | None = None, resume: bool = False, progress: bool = True,
-                 command: list[str] | None = None) -> list[dict]:
+                 command: list[str] | None = None, hard_grace_s: float = HARD_GRACE_S) -> list[dict]:
     """Run ``episode_fn`` on every scene; return all records of the run sorted by scene index.
 
     Args:
@@ -358,6 +385,8 @@ def run_episodes(scenes: list[Scene], episode_fn: EpisodeFn, out_dir: str | Path
         resume: go on with the run already in ``out_dir``, skipping its finished episodes.
         progress: show a tqdm bar with ETA on stderr.
         command: the command line that started this run, kept in DIR/run.json with the machine.
+        hard_grace_s: process pool only: seconds past the timeout after which a worker whose
+            episode never returns (native code) is killed and the episode recorded as timed out.
 
     Returns:
         One record per scene (earlier ones from the log when resuming), sorted by scene index.
@@ -387,5 +416,5 @@ def run_episodes(scenes: list[Scene], episode_fn: EpisodeFn, out_dir: str | Path
         elif workers == 1:
             _run_serial(tasks, episode_fn, config, bar)
         else:
-            _run_pool(tasks, episode_fn, config, workers, bar)
+            _run_pool(tasks, episode_fn, config, workers, bar, hard_grace_s)
     return sorted(bar.records, key=lambda r: r["scene_index"])
