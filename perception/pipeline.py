@@ -26,7 +26,7 @@ from perception.size_shape import MomentEllipse, paper_size_cm
 from perception.stereo import DISPARITY_IMAGE_SCALE, check_rectified, disparity, make_matcher, triangulate
 from relaff_drake import observation as obs
 from relaff_drake.catalogue import CATALOGUE, SHAPES
-from relaff_drake.frames import world_to_table_point
+from relaff_drake.frames import table_to_world_point, world_to_table_point
 
 OCCLUDED_FRACTION = 0.03    # share of the fitted silhouette covered by other objects
 MERGED_AREA_RATIO = 1.35    # region area / fitted silhouette area above which it may hold two
@@ -190,15 +190,26 @@ class StereoPerceiver:
         shape_seen = shape_from_size(size)
         result.size_shape[oid] = shape_seen
 
-        # Start the fit from the triangulated centroid, or from one eye's centroid on the table.
+        # Where the fit starts, for a box of height h: the visible surface's centroid lies on the
+        # way from the body centre towards the eyes (above and in front of it), so follow the ray
+        # from the eyes through the triangulated centroid (one eye: through the region's
+        # centroid) down to the height of the body centre, h / 2.
         if centroid is not None:
-            start = world_to_table_point(centroid)
+            origin = (self.rig.left.position_W + self.rig.right.position_W) / 2.0
+            direction = centroid - origin
         else:
             eye, ev = eyes[0]
-            uv = cams[eye][1].centroid()
-            start = world_to_table_point(ev.camera.backproject_to_plane(uv[None], 0.04)[0])
+            origin = ev.camera.position_W
+            direction = ev.camera.rays_W(cams[eye][1].centroid()[None])[0]
+
+        def start_xy(height_cm: float) -> tuple[float, float]:
+            z = table_to_world_point(0.0, 0.0, height_cm / 2.0)[2]
+            p = origin + (z - origin[2]) / direction[2] * direction
+            t = world_to_table_point(p)
+            return float(t[0]), float(t[1])
+
         evidence = [ev for _, ev in eyes]
-        best = self._best_fit(evidence, (float(start[0]), float(start[1])), shape_seen, result.candidates.setdefault(oid, []))
+        best = self._best_fit(evidence, start_xy, shape_seen, result.candidates.setdefault(oid, []))
         if best is None:
             return obs.ObservedObject(oid, shape_seen, None, None, size_cm=size,
                                       flags=tuple(dict.fromkeys(flags + [obs.FLAG_MISSING])))
@@ -238,13 +249,14 @@ class StereoPerceiver:
             oid, CATALOGUE[model_name].shape, fit.x, fit.y, fit.yaw_deg, size,
             landmarks(fit.x, fit.y, fit.yaw_deg, dims[0], dims[1]), flags, sigma, model_name)
 
-    def _best_fit(self, evidence, xy0, shape_seen, tried: list) -> tuple[str, BoxFit] | None:
+    def _best_fit(self, evidence, start_xy, shape_seen, tried: list) -> tuple[str, BoxFit] | None:
         """Fit the catalogue models of the shape seen; when none explains the outline well, fit
         the other shapes' models too; keep the model with the lowest outline cost.
 
         A model whose sibling (same shape, a centimetre longer or shorter) has found the object
-        starts at the sibling's pose and needs a few steps; otherwise it starts at the triangulated
-        centroid with yaw 0 (the fit converges for |yaw| up to ~45 degrees) and, if that fit is
+        starts at the sibling's pose and needs a few steps; otherwise it starts at
+        ``start_xy(height_cm)`` (the triangulated centroid taken down its ray to the box's
+        mid-height) with yaw 0 (the fit converges for |yaw| up to ~45 degrees) and, if that fit is
         lost, again from a quarter turn.
         """
         discarded = []  # fits from a second start that lost (kept to count the work)
@@ -254,6 +266,7 @@ class StereoPerceiver:
             if sibling is not None:
                 return fit_box(evidence, dims, (sibling.x, sibling.y, sibling.yaw_deg),
                                iterations=SIBLING_ITERATIONS)
+            xy0 = start_xy(dims[2])
             f = fit_box(evidence, dims, (xy0[0], xy0[1], 0.0))
             if f is None or f.cost_px > WRONG_BASIN_COST_PX:
                 g = fit_box(evidence, dims, (xy0[0], xy0[1], 90.0))
