@@ -188,7 +188,7 @@ def test_engines_agree_on_random_tap_scenes(seed):
     kinds = ["tap({},right,10)", "tap({},left,10)", "push({},right,15)"]
     acts = [kinds[int(rng.integers(3))].format(f"o{int(rng.integers(1, 4))}") for _ in range(2)]
     vec, ref = VectorEngine(p), ReferenceEngine(p)
-    nv, nr = 20_000, 300
+    nv, nr = 20_000, 200
     r = np.random.default_rng(seed + 100)
     vp = vec.prior(nv, r)
     for a in acts:

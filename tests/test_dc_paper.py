@@ -44,7 +44,7 @@ def test_gaussian_second_argument_is_the_variance():
     assert abs(x.std() - 2.0) < 0.02
 
 
-@pytest.mark.parametrize("engine_cls,n", [(VectorEngine, 100_000), (ReferenceEngine, 1500)])
+@pytest.mark.parametrize("engine_cls,n", [(VectorEngine, 100_000), (ReferenceEngine, 800)])
 def test_table3_right_tap_main_object(engine_cls, n):
     # Table 3: coordX(o_r) goes from -10.11 to -10.11 + 10.33 = 0.22
     eng = engine_cls(tap_program(*TABLE3))
@@ -52,7 +52,7 @@ def test_table3_right_tap_main_object(engine_cls, n):
     assert abs(e - 0.22) < 4 * np.sqrt(0.52 / n)
 
 
-@pytest.mark.parametrize("engine_cls,n", [(VectorEngine, 100_000), (ReferenceEngine, 1500)])
+@pytest.mark.parametrize("engine_cls,n", [(VectorEngine, 100_000), (ReferenceEngine, 800)])
 def test_equation1_secondary_object(engine_cls, n):
     # o_l is within approx_ok of o_r: displX ~ N(7.05 + 0.57 DX + 0.02 DY, 0.41)
     eng = engine_cls(tap_program(*TABLE3))

@@ -84,6 +84,29 @@ def test_estimator_alone_starts_then_folds_in_a_finished_action():
     assert abs(b2.mean("o2")[1] - 55) < 0.5
 
 
+def test_estimator_looks_again_for_an_object_missing_from_the_first_snapshot():
+    from relaff_drake.errors import UserError
+
+    colours = {"o1": (1, 0, 0), "o2": (0, 1, 0)}
+    est = AffordanceStateEstimator(world(), colours)
+    ctx = est.CreateDefaultContext()
+    est.GetInputPort("observed_objects").FixValue(ctx, [PAPER[0], ObservedObject.missing("o2")])
+    est.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus())
+    sim = Simulator(est, ctx)
+    sim.AdvanceTo(0.11)  # two looks: o2 still missing, no belief yet
+    assert est.GetOutputPort("belief").Eval(ctx) is None
+    est.GetInputPort("observed_objects").FixValue(ctx, PAPER)  # there it is
+    sim.AdvanceTo(0.16)
+    assert est.GetOutputPort("belief").Eval(ctx).objects["o2"].seen
+
+    est = AffordanceStateEstimator(world(), colours)
+    ctx = est.CreateDefaultContext()
+    est.GetInputPort("observed_objects").FixValue(ctx, [PAPER[0], ObservedObject.missing("o2")])
+    est.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus())
+    with pytest.raises(UserError, match="did not see o2"):
+        Simulator(est, ctx).AdvanceTo(1.0)
+
+
 def planner_context(planner, belief, status=ExecutionStatus()):
     ctx = planner.CreateDefaultContext()
     planner.GetInputPort("belief").FixValue(ctx, belief)
