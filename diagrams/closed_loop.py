@@ -326,21 +326,18 @@ def run_loop(scene: Scene, goal, options: LoopOptions = LoopOptions(), *, meshca
     simulator = Simulator(diagram)
     root = simulator.get_mutable_context()
     plant_context = plant.GetMyContextFromRoot(root)
-    estimator_context = loop.estimator.GetMyContextFromRoot(root)
+    belief_port = diagram.GetOutputPort("estimator.belief")
     report_port = diagram.GetOutputPort("planner.report")
     done_port = diagram.GetOutputPort("planner.done")
     initial = object_poses_cm(plant, plant_context, scene.ids)
 
-    snapshots: list[dict] = []  # truth and observations at each estimator snapshot (harness only)
+    snapshots: list[dict] = []  # the truth at each belief update and that belief (harness only)
     seen_steps = [0]
-    last_snapshots = [0]
 
     def monitor(context):
-        st = loop.estimator._st(estimator_context)
-        if st.snapshots != last_snapshots[0]:
-            last_snapshots[0] = st.snapshots
-            truth = object_poses_cm(plant, plant_context, scene.ids)
-            snapshots.append({"truth": truth, "belief": st.belief})
+        belief = belief_port.Eval(context)
+        if belief is not None and len(snapshots) <= belief.update_id:
+            snapshots.append({"truth": object_poses_cm(plant, plant_context, scene.ids), "belief": belief})
         report = report_port.Eval(context)
         while seen_steps[0] < len(report.steps):
             if on_step is not None:

@@ -24,10 +24,14 @@ from pydrake.systems.framework import LeafSystem
 
 from planning.action_executor import ExecutionStatus
 from planning.planner_system import WorldModel
+from relaff_drake.errors import UserError
 from relaff_drake.estimator import Belief
 
 UPDATE_PERIOD_S = 0.05
 SETTLE_S = 0.3
+# An object the robot knows (by its colour) but does not see in the first snapshot is looked for in
+# this many more snapshots, one per period, before the estimator gives up.
+FIRST_SIGHTING_TRIES = 4
 
 
 @dataclass(frozen=True)
@@ -44,7 +48,8 @@ class AffordanceStateEstimator(LeafSystem):
     Args:
         world: the WorldModel shared with the AffordancePlanner (it builds the program for the
             objects of the first snapshot).
-        colours: object id -> RGB (only to describe the perceived scene; not used for inference).
+        colours: object id -> RGB: the objects the robot knows it should find (it looks again when
+            one is missing from the first snapshot); not used for inference.
         seed: the seed of the filter's generator.
         settle_s: how long after an action ends the snapshot is taken.
         period_s: how often it looks at its inputs.
@@ -82,6 +87,13 @@ class AffordanceStateEstimator(LeafSystem):
         t = context.get_time()
         if st.belief is None:
             observations = self._observed.Eval(context)
+            seen = {o.id for o in observations if o.detected}
+            unseen = sorted(set(self.colours) - seen)
+            if unseen and st.snapshots < FIRST_SIGHTING_TRIES:
+                return replace(st, snapshots=st.snapshots + 1)  # look again
+            if unseen:
+                raise UserError(f"the first {st.snapshots + 1} perception snapshots did not see {', '.join(unseen)}: "
+                                "the state estimator needs a first sighting of every object to start its belief")
             scene = WorldModel.believed_scene(observations, self.colours)
             domain, pf = self.world.get(scene)
             rng = copy.deepcopy(st.rng)
