@@ -41,6 +41,12 @@ class _State:
     finished_since: float | None = None  # when the executor was first seen finished with a new command
     snapshots: int = 0
 
+    def __deepcopy__(self, memo):
+        # Drake clones abstract state (deepcopy) at every update; this state is never mutated in
+        # place (each update makes a new one and copies the generator before drawing), so copies
+        # can share it.
+        return self
+
 
 class AffordanceStateEstimator(LeafSystem):
     """The belief over the objects' coordinates from perception snapshots and executed actions.

@@ -143,6 +143,12 @@ class _State:
     last_update_id: int = -1
     rng: np.random.Generator | None = None
 
+    def __deepcopy__(self, memo):
+        # Drake clones abstract state (deepcopy) at every update; this state is never mutated in
+        # place (each update makes a new one and copies the generator before drawing), so copies
+        # can share it.
+        return self
+
 
 def object_belief(belief: Belief, scene: Scene, object_id: str) -> ObjectBelief:
     """What the executor acts on: the believed centre, the last perceived yaw and the model's size."""
