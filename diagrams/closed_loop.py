@@ -418,6 +418,7 @@ def run_episode(scene: Scene, goal: int, options) -> dict:
         raise UserError("the physics loop applies perception faults only (perception-noise, missed-detection); "
                         "friction and action-noise are not implemented in the station yet")
     loop_options = LoopOptions(perception=options.perception, max_actions=options.max_actions, seed=options.seed,
+                               model=getattr(options, "model", None),
                                perception_noise_cm=faults.perception_noise_cm,
                                missed_detection=faults.missed_detection)
     r = run_loop(scene, load_goal(goal), loop_options)

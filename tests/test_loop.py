@@ -78,12 +78,9 @@ def test_run_episode_refuses_faults_it_cannot_apply():
 
 
 @pytest.mark.slow
-def test_run_episode_with_stereo_perception_gives_a_valid_record(monkeypatch):
-    # The harness's entry point on the robot's eyes; the model is the fixture until default.dc ships.
-    import planning.domain as domain
-
-    monkeypatch.setattr(domain, "DEFAULT_MODEL", Path(MODEL))
-    rec = check_episode_result(run_episode(PAPER, 1, EpisodeOptions(seed=1, perception="stereo")))
+def test_run_episode_with_stereo_perception_gives_a_valid_record():
+    # The harness's entry point on the robot's eyes.
+    rec = check_episode_result(run_episode(PAPER, 1, EpisodeOptions(seed=1, perception="stereo", model=MODEL)))
     assert rec["success"] is True and rec["actions"]
     assert len(rec["motor_ok_steps"]) == len(rec["actions"])
     assert len(rec["plan_seconds"]) == len(rec["actions"])
