@@ -197,7 +197,7 @@ def main(argv=None) -> int:
     false_flags = np.mean([bool(set(r["flags"]) - {"poor_fit"}) for r in clean]) if clean else float("nan")
     print(f"clean objects with a flag other than poor_fit: {100 * false_flags:.1f}%")
 
-    print(f"\n| stage (ms per frame pair) | wall mean | wall p95 | CPU mean | CPU p95 | CPU max |\n"
+    print("\n| stage (ms per frame pair) | wall mean | wall p95 | CPU mean | CPU p95 | CPU max |\n"
           "|---|---|---|---|---|---|")
     for stage in ("segment", "disparity", "triangulate", "fit", "total"):
         v, c = [t[stage] for t in timings], [t[stage] for t in cpu]

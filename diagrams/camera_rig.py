@@ -43,7 +43,7 @@ def build_rig(scene: Scene, eye_poses: dict | None = None):
         (diagram, plant, ports, labels): ``ports`` maps "<eye>.<signal>" to the diagram's exported
         output port names; ``labels`` maps object ids to their label-image value.
     """
-    from pydrake.geometry import Box, Role, SceneGraph  # noqa: F401
+    from pydrake.geometry import Box
     from pydrake.math import RigidTransform, RotationMatrix
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.multibody.tree import FixedOffsetFrame, SpatialInertia

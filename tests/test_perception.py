@@ -3,7 +3,6 @@ silhouettes, the paper's size with its 2/sqrt(3) correction, landmarks, the obse
 
 import math
 
-import cv2
 import numpy as np
 import pytest
 
