@@ -82,6 +82,7 @@ class ActionSpaces:
         self.nx = len(gx) + 2  # a False border: centres off the grid clip onto it
         self.ny = len(gy) + 2
         self.tables = {}
+        self._last = None
         for arm, kind in (("left", "tap"), ("right", "tap"), ("left", "push"), ("right", "push"), ("both", "push")):
             padded = np.zeros((self.ny, self.nx), bool)
             padded[1:-1, 1:-1] = reachable(arm, kind, X, Y, maps=maps)
@@ -91,10 +92,21 @@ class ActionSpaces:
         table = self.tables.get((arm, kind))
         if table is None:
             return np.zeros(np.shape(x), bool)  # e.g. a two-arm tap: no such action space
-        # nearest grid point, shifted by the border; + 1.5 then floor = round half up, one op cheaper
-        ix = np.clip((np.asarray(x, float) - self.x0) / self.step + 1.5, 0, self.nx - 1).astype(np.intp)
-        iy = np.clip((np.asarray(y, float) - self.y0) / self.step + 1.5, 0, self.ny - 1).astype(np.intp)
-        return table[iy * self.nx + ix]
+        return table[self.cells(x, y)]
+
+    def cells(self, x, y) -> np.ndarray:
+        """Flat table indices of the grid points nearest to (x, y). The applicability clauses ask
+        about one object's coordinates five times in a row (two arms, two kinds, both arms): the
+        last answer is kept for the same two arrays (the engine never changes a register in place)."""
+        last = self._last
+        if last is not None and last[0] is x and last[1] is y:
+            return last[2]
+        # nearest grid point, shifted by the border; + 1.5 then truncation rounds half up
+        ix = np.clip((np.asarray(x, float) - self.x0) * (1.0 / self.step) + 1.5, 0, self.nx - 1).astype(np.intp)
+        iy = np.clip((np.asarray(y, float) - self.y0) * (1.0 / self.step) + 1.5, 0, self.ny - 1).astype(np.intp)
+        flat = iy * self.nx + ix
+        self._last = (x, y, flat)
+        return flat
 
 
 _SPACES: ActionSpaces | None = None

@@ -11,6 +11,9 @@ Q = -1 when a0 alone reaches the goal, Q = -d when the goal is never reached wit
 and p_goal(a0) = P(T <= d), the goal holds after at most d actions. An episode whose sampled state
 has no applicable action cannot change any more: it pays -1 for each remaining step.
 
+Q needs the states s_0 .. s_{d-1} only; the last action matters only for p_goal, so by default it is
+sampled only for the episodes of the best first actions (all of them with ``p_goal_all=True``).
+
 All episodes of all first actions are one particle array on the vectorised DC engine: each step
 is one engine step (the engine groups particles by action), one goal query and one applicability
 query on the episodes still running.
@@ -40,7 +43,8 @@ class PlanResult:
         best: the argmax; among equal Q the one with the higher p_goal, then the first in action order;
             None without applicable actions.
         p_goal: P(goal holds within the horizon | best first action); None without applicable actions.
-        p_goal_by_action: the same for every first action.
+        p_goal_by_action: the same for the best first actions (tied on Q), or for every first
+            action when planned with ``p_goal_all``.
         q_stderr: the standard error of each Q estimate.
         goal_holds: the goal already holds in the start state (weighted majority of its particles).
         seconds: wall time of the planning step.
@@ -80,7 +84,8 @@ def start_particles(domain: Domain, start: ParticleSet | None, rng: np.random.Ge
 
 
 def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DEFAULT_EPISODES,
-         horizon: int = DEFAULT_HORIZON, rng: np.random.Generator | int = 0) -> PlanResult:
+         horizon: int = DEFAULT_HORIZON, rng: np.random.Generator | int = 0,
+         p_goal_all: bool = False) -> PlanResult:
     """One planning step (Algorithm 1).
 
     Args:
@@ -91,6 +96,7 @@ def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DE
         episodes: N_e, episodes per first action.
         horizon: d, actions per episode (the first included).
         rng: a Generator or a seed.
+        p_goal_all: estimate p_goal for every first action (one more full step), not only the best.
     Returns:
         The PlanResult.
     """
@@ -125,6 +131,13 @@ def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DE
         if t == horizon or live.size == 0:
             break
         ret[live] -= 1.0  # acting in a state where the goal does not hold
+        if t == horizon - 1 and not p_goal_all:
+            # every reward is in, Q is final: only the best first actions' episodes go on (p_goal)
+            qs = ret.reshape(first.size, episodes).mean(axis=1)
+            best_rows = np.flatnonzero(qs >= qs.max() - 1e-9)
+            ps, live = _keep(ps, live, np.isin(live // episodes, best_rows))
+            if live.size == 0:
+                break
         if t == 0:
             cols = first_cols[live]
         else:
@@ -144,9 +157,10 @@ def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DE
     ses = ret.std(axis=1, ddof=1) / np.sqrt(episodes) if episodes > 1 else np.full(first.size, np.nan)
     names = [domain.actions[c] for c in first]
     q = dict(zip(names, qs.tolist()))
-    p = dict(zip(names, ps_goal.tolist()))
+    complete = np.ones(first.size, bool) if p_goal_all else qs >= qs.max() - 1e-9
+    p = {a: v for a, v, c in zip(names, ps_goal.tolist(), complete) if c}
     se = dict(zip(names, ses.tolist()))
-    best = max(q, key=lambda a: (q[a], p[a]))  # equal Q: the likelier to reach the goal, then action order
+    best = max(p, key=lambda a: (q[a], p[a]))  # equal Q: the likelier to reach the goal, then action order
     return PlanResult(q, best, p[best], p, se, goal_holds, time.perf_counter() - t0, episodes, horizon)
 
 
@@ -159,11 +173,12 @@ def q_table(result: PlanResult) -> str:
     """The Q table as a person reads it: best first, with standard errors and p_goal."""
     if not result.q:
         return "no applicable action"
-    rows = sorted(result.q, key=lambda a: (-result.q[a], -result.p_goal_by_action[a]))  # stable: action order
+    p = result.p_goal_by_action
+    rows = sorted(result.q, key=lambda a: (-result.q[a], -p.get(a, 0.0)))  # stable: action order
     width = max(len("action"), *(len(a) for a in rows))
     lines = [f"{'action':<{width}}  {'Q':>7}  {'±se':>6}  {'p_goal':>6}", "-" * (width + 25)]
     for a in rows:
         mark = "  <- best" if a == result.best else ""
-        lines.append(f"{a:<{width}}  {result.q[a]:7.3f}  {result.q_stderr.get(a, float('nan')):6.3f}  "
-                     f"{result.p_goal_by_action[a]:6.3f}{mark}")
+        pg = f"{p[a]:6.3f}" if a in p else f"{'-':>6}"
+        lines.append(f"{a:<{width}}  {result.q[a]:7.3f}  {result.q_stderr.get(a, float('nan')):6.3f}  {pg}{mark}")
     return "\n".join(lines)

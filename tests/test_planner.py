@@ -50,16 +50,28 @@ def test_two_step_goal_with_deterministic_effects_gives_exact_q(tmp_path):
     # x > 15 needs two right taps. After the first action only the right tap is applicable (no left
     # tap; pushes only in front of the shelf line), so every episode is the same and Q is exact.
     d = make_domain(tmp_path, "goal:t := coordX(o1):t ~= X, X > 15.")
-    r = plan(d, episodes=50, horizon=4, rng=1)
+    r = plan(d, episodes=50, horizon=4, rng=1, p_goal_all=True)
     assert r.q == {"tap(o1,right,10)": -2.0, "push(o1,right,25)": -3.0, "push(o1,left,25)": -4.0}
     assert r.best == "tap(o1,right,10)" and r.p_goal == 1.0
     assert r.p_goal_by_action == {"tap(o1,right,10)": 1.0, "push(o1,right,25)": 1.0, "push(o1,left,25)": 0.0}
     assert all(se == 0.0 for se in r.q_stderr.values())
     # Horizon 2: the push still needs three actions, so it misses the goal; the left push is stuck.
-    r2 = plan(d, episodes=20, horizon=2, rng=1)
+    r2 = plan(d, episodes=20, horizon=2, rng=1, p_goal_all=True)
     assert r2.q == {"tap(o1,right,10)": -2.0, "push(o1,right,25)": -2.0, "push(o1,left,25)": -2.0}
     assert r2.best == "tap(o1,right,10)"  # equal Q: the one that reaches the goal wins
     assert r2.p_goal_by_action["push(o1,right,25)"] == 0.0
+
+
+def test_last_action_is_sampled_only_for_the_best_first_actions(tmp_path):
+    # Q does not depend on the last action; by default only the best first action's p_goal is kept.
+    d = make_domain(tmp_path, "goal:t := coordX(o1):t ~= X, X > 15.", left_tap="true")
+    fast, full = plan(d, episodes=3000, rng=5), plan(d, episodes=3000, rng=5, p_goal_all=True)
+    assert fast.best == full.best == "tap(o1,right,10)"
+    assert set(fast.p_goal_by_action) == {"tap(o1,right,10)"} and len(full.p_goal_by_action) == 4
+    for a in full.q:
+        assert abs(fast.q[a] - full.q[a]) < 4 * (fast.q_stderr[a] + full.q_stderr[a]) + 1e-9
+    assert abs(fast.p_goal - full.p_goal) < 0.04
+    assert " -" in q_table(fast).splitlines()[-1]  # p_goal not estimated for that row
 
 
 def test_unreachable_goal_gives_minus_horizon(tmp_path):

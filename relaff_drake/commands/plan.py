@@ -47,7 +47,8 @@ def run(args) -> int:
     t0 = time.perf_counter()
     domain = build_domain(scene, goal, args.model)
     built = time.perf_counter() - t0
-    result = plan(domain, episodes=episodes, horizon=horizon, rng=args.seed)
+    # the table shows p_goal for every first action (one more step); the JSON needs the best's only
+    result = plan(domain, episodes=episodes, horizon=horizon, rng=args.seed, p_goal_all=not args.json)
     if args.json:
         print(json.dumps(result.to_json()))
         return 0

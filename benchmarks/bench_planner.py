@@ -1,0 +1,160 @@
+"""The planner's speed (Algorithm 1, N_e = 1000, d = 4) against the number of objects and of
+applicable first actions, and its success in the model world on the four goals.
+
+    .venv/bin/python benchmarks/bench_planner.py                 # timing table + model-world sweep
+    .venv/bin/python benchmarks/bench_planner.py --no-sweep --objects 2 3 6
+    .venv/bin/python benchmarks/bench_planner.py --no-timing --configs 10
+
+Timing: random scenes of n objects (sprism/bprism, seeded), goal 4 (rarely reached, so nearly
+every episode runs the full horizon: the slow case), the hand-written paper-style model
+tests/fixtures/planner/paper_model.dc, the shipped IK maps. Per scene: the first planning step
+(cold: it compiles the engine's plans), then repeated warm steps; CPU time of this process (the
+fairer number on a shared machine) as median and best, and wall median. The fit at the end is
+best-CPU ms = a + b * (first actions) over all scenes. One core (single-threaded numpy).
+
+Sweep: the evaluation's own scene generator (relaff_drake.evaluation.scenegen), goals 1-4 with 2
+and 3 objects, each scene one model-world episode (planning.model_world.run_episode, budget 4).
+"""
+
+from __future__ import annotations
+
+import argparse
+import colorsys
+import os
+import platform
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from planning.domain import build_domain  # noqa: E402
+from planning.goals import load_goal  # noqa: E402
+from planning.planner import plan  # noqa: E402
+from relaff_drake.errors import UserError  # noqa: E402
+from relaff_drake.scene import footprint_penetration, parse_scene  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+MODEL = ROOT / "tests" / "fixtures" / "planner" / "paper_model.dc"
+MODELS = ("sprism_a", "sprism_b", "bprism_a", "bprism_b")
+
+
+def random_scene(n: int, seed: int):
+    """n objects, both shapes, footprints >= 1 cm apart, in x [-35, 35], y [18, 65] cm (seeded)."""
+    rng = np.random.default_rng([seed, n])
+    for _attempt in range(200):
+        objs, placed = [], []
+        for i in range(n):
+            model = MODELS[i % 2 * 2 + int(rng.integers(2))]  # alternate sprism / bprism
+            for _try in range(500):
+                x, y = float(rng.uniform(-35, 35)), float(rng.uniform(18, 65))
+                hue = i / max(n, 1)
+                obj = {"id": f"o{i + 1}", "model": model, "x": round(x, 1), "y": round(y, 1),
+                       "color": [round(c, 3) for c in colorsys.hsv_to_rgb(hue, 0.9, 0.9)]}
+                try:
+                    cand = parse_scene({"objects": [obj]}, "bench").objects[0]
+                except UserError:
+                    continue
+                if all(footprint_penetration(cand.footprint(), p.footprint()) <= -1.0 for p in placed):
+                    objs.append(obj)
+                    placed.append(cand)
+                    break
+            else:
+                break
+        if len(objs) == n:
+            return parse_scene({"frame": "table", "objects": objs}, f"bench n={n} seed={seed}")
+    raise RuntimeError(f"could not place {n} objects")
+
+
+def time_scene(scene, goal: int, repeats: int, episodes: int, horizon: int) -> dict:
+    domain = build_domain(scene, load_goal(goal), MODEL)
+    t0 = time.perf_counter()
+    first = plan(domain, episodes=episodes, horizon=horizon, rng=0)
+    cold = time.perf_counter() - t0
+    cpu, wall = [], []
+    for r in range(repeats):
+        c0, w0 = time.process_time(), time.perf_counter()
+        plan(domain, episodes=episodes, horizon=horizon, rng=r + 1)
+        cpu.append(time.process_time() - c0)
+        wall.append(time.perf_counter() - w0)
+    return {"objects": len(scene.objects), "first_actions": len(first.q), "cold_ms": 1e3 * cold,
+            "cpu_med_ms": 1e3 * float(np.median(cpu)), "cpu_best_ms": 1e3 * min(cpu),
+            "wall_med_ms": 1e3 * float(np.median(wall))}
+
+
+def timing(args) -> None:
+    print(f"## Planning step, N_e = {args.episodes}, d = {args.horizon}, goal {args.goal}, "
+          f"{args.scenes} scenes per size, {args.repeats} warm repeats each")
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"load average {os.getloadavg()[0]:.1f} at start; python {platform.python_version()}, numpy {np.__version__}\n")
+    print("| objects | first actions | cold ms | CPU median ms | CPU best ms | wall median ms | best ms / first action |")
+    print("|---|---|---|---|---|---|---|")
+    rows = []
+    for n in args.objects:
+        for s in range(args.scenes):
+            r = time_scene(random_scene(n, s), args.goal, args.repeats, args.episodes, args.horizon)
+            rows.append(r)
+            per = r["cpu_best_ms"] / r["first_actions"] if r["first_actions"] else float("nan")
+            print(f"| {n} | {r['first_actions']} | {r['cold_ms']:.0f} | {r['cpu_med_ms']:.1f} | "
+                  f"{r['cpu_best_ms']:.1f} | {r['wall_med_ms']:.1f} | {per:.2f} |", flush=True)
+    k = np.array([r["first_actions"] for r in rows], float)
+    t = np.array([r["cpu_best_ms"] for r in rows])
+    if len(set(k)) > 1:
+        b, a = np.polyfit(k, t, 1)
+        r2 = 1 - ((t - (a + b * k)) ** 2).sum() / ((t - t.mean()) ** 2).sum()
+        print(f"\nfit over {len(rows)} scenes: best CPU ms = {a:.1f} + {b:.2f} * first actions (R^2 = {r2:.3f}); "
+              f"load average {os.getloadavg()[0]:.1f} at the end")
+
+
+def sweep(args) -> None:
+    from planning.model_world import run_episode
+    from relaff_drake.evaluation.records import EpisodeOptions
+    from relaff_drake.evaluation.scenegen import GenerationSpec, generate_scenes
+
+    spec = GenerationSpec(goals=(1, 2, 3, 4), objects=tuple(args.sweep_objects), configs=args.configs, seed=0)
+    scenes = [s for s, _ in generate_scenes(spec)]
+    print(f"\n## Model world: {len(scenes)} scenes (relaff_drake.evaluation.scenegen, seed 0), "
+          f"N_e = {args.episodes}, d = {args.horizon}, budget 4\n")
+    print("| goal | objects | episodes | success | mean actions | no applicable action | mean plan ms |")
+    print("|---|---|---|---|---|---|---|")
+    cells: dict = {}
+    for i, scene in enumerate(scenes):
+        rec = run_episode(scene, scene.goal, EpisodeOptions(seed=1000 + i, world="model", perception="truth",
+                                                            scene_index=i),
+                          model=MODEL, episodes=args.episodes, horizon=args.horizon)
+        cells.setdefault((scene.goal, len(scene.objects)), []).append(rec)
+    total = []
+    for (goal, n), recs in sorted(cells.items()):
+        total += recs
+        ok = sum(r["success"] for r in recs)
+        stuck = sum(r["stop_reason"] == "no applicable action" for r in recs)
+        ms = [1e3 * s for r in recs for s in r["plan_seconds"]]
+        print(f"| {goal} | {n} | {len(recs)} | {100 * ok / len(recs):.0f}% | "
+              f"{np.mean([len(r['actions']) for r in recs]):.2f} | {stuck} | {np.mean(ms) if ms else 0:.0f} |")
+    ok = sum(r["success"] for r in total)
+    print(f"\noverall: {ok}/{len(total)} = {100 * ok / len(total):.1f}% (the paper's perfect world: 95.2%)")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--objects", type=int, nargs="+", default=[2, 3, 6, 10, 15, 20])
+    ap.add_argument("--scenes", type=int, default=3, help="random scenes per number of objects")
+    ap.add_argument("--repeats", type=int, default=7, help="warm planning steps per scene")
+    ap.add_argument("--goal", type=int, default=4)
+    ap.add_argument("--episodes", type=int, default=1000)
+    ap.add_argument("--horizon", type=int, default=4)
+    ap.add_argument("--configs", type=int, default=5, help="model-world scenes per (goal, objects)")
+    ap.add_argument("--sweep-objects", type=int, nargs="+", default=[2, 3])
+    ap.add_argument("--no-timing", action="store_true")
+    ap.add_argument("--no-sweep", action="store_true")
+    args = ap.parse_args()
+    if not args.no_timing:
+        timing(args)
+    if not args.no_sweep:
+        sweep(args)
+
+
+if __name__ == "__main__":
+    main()
