@@ -105,9 +105,11 @@ class StereoPerceiver:
         """Each object's region in one image, and the ids whose region may hold two objects."""
         hsv = seg.to_hsv(rgb)
         shape = rgb.shape[:2]
+        u, v, w, h = seg.coloured_box(hsv)
+        crop = hsv[v:v + h, u:u + w]
         found, merged = {}, set()
         for group in self.groups:
-            pieces = seg.regions(seg.colour_mask(hsv, self.classes[group[0]]))
+            pieces = seg.regions(seg.colour_mask(crop, self.classes[group[0]]), (u, v), shape) if w and h else []
             if len(group) == 1:
                 found[group[0]] = seg.union(pieces, shape)
                 continue

@@ -142,8 +142,24 @@ def colour_mask(hsv: np.ndarray, cls: ColourClass) -> np.ndarray:
     return mask
 
 
-def regions(mask: np.ndarray) -> list[Region]:
-    """The connected pieces of a full-image mask of at least MIN_REGION_PX pixels, largest first."""
+def coloured_box(hsv: np.ndarray) -> tuple[int, int, int, int]:
+    """(u, v, w, h): the bounding box of every pixel saturated and bright enough to be an object's.
+
+    The table, the background and the robot are grey, so this box holds the objects and nothing
+    more; the per-object bands need only look inside it.
+    """
+    s_lo, v_lo = int(np.ceil(MIN_SATURATION * 255)), int(np.ceil(MIN_VALUE * 255))
+    return cv2.boundingRect(cv2.inRange(hsv, (0, s_lo, v_lo), (180, 255, 255)))
+
+
+def regions(mask: np.ndarray, offset=(0, 0), image_shape=None) -> list[Region]:
+    """The connected pieces of a mask of at least MIN_REGION_PX pixels, largest first.
+
+    Args:
+        mask: a full-image mask, or a crop of one whose top-left pixel is at ``offset`` (u, v).
+        image_shape: (H, W) of the full image (default: the mask's).
+    """
+    image_shape = tuple(mask.shape[:2] if image_shape is None else image_shape[:2])
     u, v, w, h = cv2.boundingRect(mask)
     if w == 0 or h == 0:
         return []
@@ -155,7 +171,7 @@ def regions(mask: np.ndarray) -> list[Region]:
             break
         x, y, ww, hh = (int(stats[i, k]) for k in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT))
         piece = (labels[y:y + hh, x:x + ww] == i).astype(np.uint8)
-        out.append(Region(piece, u + x, v + y, mask.shape[:2]))
+        out.append(Region(piece, offset[0] + u + x, offset[1] + v + y, image_shape))
     return out
 
 
