@@ -224,6 +224,14 @@ def MakeStation(scenario: StationScenario, meshcat=None):
     builder.Connect(gravity.get_output_port_generalized_force(), to_actuation.get_input_port())
     builder.Connect(to_actuation.get_output_port(), plant.get_actuation_input_port(robot))
 
+    # The two paddles may come within a centimetre of each other in a two-arm push on a narrow
+    # face; their contact is not part of any action (and would fire the force trigger).
+    from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+
+    hands = [GeometrySet(plant.GetCollisionGeometriesForBody(plant.GetBodyByName(R.hand_body(a), robot)))
+             for a in R.ARMS]
+    scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeBetween(*hands))
+
     hand_force = builder.AddNamedSystem("hand_force", _make_hand_force_system(plant, robot))
     builder.Connect(plant.get_contact_results_output_port(), hand_force.get_input_port())
 

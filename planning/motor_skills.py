@@ -29,7 +29,9 @@ from relaff_drake.scene import footprint_corners
 CONTACT_HEIGHT_M = 0.05
 PRE_ACTION_GAP_CM = 2.0
 # The hand comes down onto the pre-action pose from this far above and behind it, and retreats so.
-APPROACH_LIFT_M = 0.10
+APPROACH_LIFT_M = 0.14
+# Joint-space moves between home and the table pass the hands this high over the table (m).
+TRANSIT_HEIGHT_M = 0.26
 APPROACH_BACK_M = 0.03
 RELEASE_BACK_M = 0.02
 RETREAT_LIFT_M = 0.10
@@ -51,7 +53,9 @@ MAX_KNOT_JUMP_RAD = 0.5
 POSITION_TOL_M = 0.002
 NORMAL_CONE_DEG = 30.0
 NORMAL_SIDEWAYS_DEG = 5.0
-FINGER_MODES = {"level": (80.0, 100.0), "down": (0.0, 12.0)}  # finger axis from straight down, deg
+# finger axis from straight down (deg); "down" first: a hanging paddle covers 2 x 6 cm of table,
+# a level one 2 x 14 cm, so it is less likely to land on a neighbour.
+FINGER_MODES = {"down": (0.0, 12.0), "level": (80.0, 100.0)}
 IK_RESTARTS = 6
 TABLE_CLEARANCE_M = 0.008
 PADDLE_CORNERS_H = [np.array([sx * R.HAND_THICKNESS_M / 2, sy * R.HAND_WIDTH_M / 2, z])
@@ -367,13 +371,38 @@ class MotorSkills:
                 return sol
         return first
 
-    def _joint_move(self, q0: np.ndarray, q1: np.ndarray, name: str, guarded: bool) -> Segment:
-        dq = float(np.max(np.abs(q1 - q0)))
+    def _joint_move(self, q0: np.ndarray, q1: np.ndarray, name: str, guarded: bool,
+                    arms: tuple[str, ...] = (), via: str = "end") -> Segment:
+        """A joint-space move q0 -> q1 (minimum-jerk timing). For the hands in ``arms`` it passes
+        through a posture with those hands TRANSIT_HEIGHT_M above the table over the move's table
+        end (``via`` "end": over q1's hands, "start": over q0's), so that the paddles clear other
+        objects (a plain joint interpolation can sweep low)."""
+        mid = self._transit_posture(q0, q1, arms, via) if arms else None
+        path = [q0, q1] if mid is None else [q0, mid, q1]
+        dq = sum(float(np.max(np.abs(b - a))) for a, b in zip(path[:-1], path[1:]))
         T = max(MIN_SEGMENT_S, 1.5 * dq / JOINT_SPEED_RAD_S)
-        taus = np.linspace(0.0, 1.0, 6)
+        taus = np.linspace(0.0, 1.0, 9)
         s = min_jerk(taus)
-        knots = q0[None, :] + (q1 - q0)[None, :] * s[:, None]
+        if mid is None:
+            knots = q0[None, :] + (q1 - q0)[None, :] * s[:, None]
+        else:  # piecewise-linear in joint space through mid, timed by s
+            d1 = float(np.max(np.abs(mid - q0)))
+            frac = d1 / max(dq, 1e-9)
+            knots = np.array([q0 + (mid - q0) * (v / frac) if v < frac else
+                              mid + (q1 - mid) * (v - frac) / max(1 - frac, 1e-9) for v in s])
         return Segment(name, taus * T, knots, guarded)
+
+    def _transit_posture(self, q0, q1, arms, via):
+        q_table = q1 if via == "end" else q0
+        q = q_table.copy()
+        for arm in arms:
+            p = self.ik.contact_point_W(arm, "tap", q_table)
+            p[2] = max(p[2], TRANSIT_HEIGHT_M)
+            sol = self.ik.solve(arm, None, p, None, q, restarts=1)
+            if sol is None:
+                return None
+            q = sol
+        return q
 
     def plan(self, action: Action, belief: ObjectBelief, q_now: np.ndarray) -> ActionPlan:
         """The whole action from the robot's current joint angles back to home.
@@ -405,7 +434,8 @@ class MotorSkills:
         T = lift.duration
         descent_times = T - lift.times[::-1] if len(lift.times) > 1 else np.array([0.0])
         descent_knots = lift.knots[::-1]
-        approach_1 = self._joint_move(q_now, descent_knots[0], "approach", guarded=True)
+        approach_1 = self._joint_move(q_now, descent_knots[0], "approach", guarded=True,
+                                      arms=action.arms_used)
         t1 = approach_1.duration
         segments.append(Segment("approach", np.concatenate([approach_1.times, t1 + descent_times[1:]]),
                                 np.vstack([approach_1.knots, descent_knots[1:]]), True))
@@ -436,7 +466,8 @@ class MotorSkills:
         up = {a: p + np.array([0, 0, RETREAT_LIFT_M]) for a, p in here.items()}
         lift, _ = self._line(strokes, here, up, q_now, 0.35, "retreat", guarded=True, allow_short=True,
                              keep_face=False)
-        home = self._joint_move(lift.knots[-1], self.q_home, "retreat", guarded=True)
+        home = self._joint_move(lift.knots[-1], self.q_home, "retreat", guarded=True,
+                                arms=tuple(s.arm for s in strokes), via="start")
         t1 = lift.duration
         return [Segment("retreat", np.concatenate([lift.times, t1 + home.times[1:]]),
                         np.vstack([lift.knots, home.knots[1:]]), True)]
