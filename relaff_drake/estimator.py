@@ -37,8 +37,8 @@ DEFAULT_PARTICLES = 1000
 # An effect is "predicted" when the observation is at least this likely under the predictive
 # distribution, as a p-value (1% of the predictive samples are less likely than it).
 DEFAULT_ALPHA = 0.01
-# Samples drawn from the predictive distribution to compute that p-value.
-PVALUE_SAMPLES = 400
+# Samples drawn from the predictive distribution to compute that p-value (and components kept).
+PVALUE_SAMPLES = 256
 # The smallest perception sigma the filter accepts (cm): a perfect observation (truth perception)
 # would make every weight but one zero.
 MIN_SIGMA_CM = 0.2
@@ -101,13 +101,14 @@ class Belief:
                 "notes": list(self.notes)}
 
 
-def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Indices of a systematic resample of normalised ``weights`` (one uniform draw, N strata)."""
-    n = len(weights)
+def systematic_resample(weights: np.ndarray, rng: np.random.Generator, n: int | None = None) -> np.ndarray:
+    """Indices of a systematic resample of normalised ``weights``: one uniform draw, ``n`` strata
+    (default: as many as there are weights)."""
+    n = len(weights) if n is None else int(n)
     positions = (rng.random() + np.arange(n)) / n
     cumulative = np.cumsum(weights)
     cumulative[-1] = 1.0  # guard against round-off leaving the last stratum out
-    return np.searchsorted(cumulative, positions, side="right").clip(0, n - 1)
+    return np.searchsorted(cumulative, positions, side="right").clip(0, len(weights) - 1)
 
 
 def predictive_pvalue(samples: np.ndarray, weights: np.ndarray, z: np.ndarray, sigma: float,
@@ -117,17 +118,23 @@ def predictive_pvalue(samples: np.ndarray, weights: np.ndarray, z: np.ndarray, s
     Args:
         samples: (N, 2) predicted positions; weights: (N,) normalised.
         z: (2,) the observation; sigma: the observation's standard deviation (cm).
-        rng: the generator; m: how many samples of the mixture to compare with.
+        rng: the generator; m: how many samples of the mixture to compare with; the mixture itself
+            is represented by at most ``m`` of its components (drawn by weight), which keeps the
+            cost at m^2 kernel evaluations.
     Returns:
         The fraction of ``m`` mixture samples whose density is at most the observation's (a p-value:
         small when the observation lies where the model put almost no mass).
     """
-    idx = rng.choice(len(samples), size=m, p=weights)
-    draws = samples[idx] + rng.normal(0.0, sigma, (m, 2))
+    if len(samples) > m:
+        samples = samples[systematic_resample(weights, rng, m)]
+        weights = np.full(len(samples), 1.0 / len(samples))
+    draws = samples[rng.choice(len(samples), size=m, p=weights)] + rng.normal(0.0, sigma, (m, 2))
+    log_w = np.log(np.maximum(weights, 1e-300))[None, :]
+    s2 = (samples**2).sum(axis=1)[None, :]
 
     def log_density(points):
-        d2 = ((points[:, None, :] - samples[None, :, :]) ** 2).sum(-1)  # (P, N)
-        a = -0.5 * d2 / sigma**2 + np.log(np.maximum(weights, 1e-300))[None, :]
+        d2 = (points**2).sum(axis=1)[:, None] - 2.0 * points @ samples.T + s2  # (P, K)
+        a = -0.5 * d2 / sigma**2 + log_w
         top = a.max(axis=1, keepdims=True)
         return (top + np.log(np.exp(a - top).sum(axis=1, keepdims=True)))[:, 0]
 
