@@ -142,6 +142,9 @@ class _State:
     report: LoopReport = field(default_factory=LoopReport)
     last_update_id: int = -1
     rng: np.random.Generator | None = None
+    # Actions the executor could not start (no IK solution for the believed pose) since the last
+    # executed one: not chosen again until something has moved.
+    blocked: frozenset = frozenset()
 
     def __deepcopy__(self, memo):
         # Drake clones abstract state (deepcopy) at every update; this state is never mutated in
@@ -214,6 +217,10 @@ class AffordancePlanner(LeafSystem):
         sent = -1 if st.command is None else st.command.command_id
         if belief.command_id < sent or not (status.finished and status.command_id == sent):
             return  # the last action is still running or its effect is not in the belief yet
+        if status.phase == "unreachable" and st.command is not None:
+            st = replace(st, blocked=st.blocked | {str(st.command.action)})
+        elif status.phase == "done":
+            st = replace(st, blocked=frozenset())
         new = self.decide(st, belief)
         state.get_mutable_abstract_state(self._state).set_value(new)
 
@@ -239,14 +246,16 @@ class AffordancePlanner(LeafSystem):
         if n_sent >= self.max_actions:
             return finish("budget")
         t0 = time.perf_counter()
-        result = plan(domain, ps, episodes=self.episodes, horizon=self.horizon, rng=rng)
+        allowed = None if not st.blocked else [a for a in domain.actions if a not in st.blocked]
+        result = plan(domain, ps, episodes=self.episodes, horizon=self.horizon, rng=rng, first_actions=allowed)
         result.seconds = time.perf_counter() - t0
         if result.best is None:
             return finish("no applicable action", result)
-        action = parse_action(result.best)
+        best = result.best
+        action = parse_action(best)
         command = ActionCommand(action, object_belief(belief, domain.scene, action.obj),
                                 (st.command.command_id + 1) if st.command is not None else 1)
-        step = LoopStep(index, belief.to_dict(), result.best, result.q[result.best], dict(result.q),
+        step = LoopStep(index, belief.to_dict(), best, result.q[best], dict(result.q),
                         result.p_goal, goal_belief, result.seconds, command.command_id)
         report = LoopReport(st.report.steps + (step,), False, None)
-        return _State(Phase.WAITING, command, report, belief.update_id, rng)
+        return _State(Phase.WAITING, command, report, belief.update_id, rng, st.blocked)

@@ -1,5 +1,6 @@
 """The loop's own LeafSystems alone, with fixed inputs: AffordanceStateEstimator and AffordancePlanner."""
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -139,8 +140,17 @@ def test_planner_alone_commands_the_best_action_on_the_belief():
     assert planner.GetOutputPort("done").Eval(ctx)[0] == 0.0
     # It waits while the command runs (the executor has not reported it finished).
     planner.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus(1, "approach"))
-    Simulator(planner, ctx).AdvanceTo(0.5)
+    sim = Simulator(planner, ctx)
+    sim.AdvanceTo(0.5)
     assert len(planner.GetOutputPort("report").Eval(ctx).steps) == 1
+    # The arm could not start it (no IK solution): on the next belief it chooses another action.
+    b = first_belief(w, PAPER)
+    planner.GetInputPort("belief").FixValue(ctx, replace(b, update_id=1, command_id=1))
+    planner.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus(1, "unreachable"))
+    sim.AdvanceTo(0.6)
+    cmd2 = planner.GetOutputPort("command").Eval(ctx)
+    assert cmd2.command_id == 2 and str(cmd2.action) != str(cmd.action)
+    assert planner.GetOutputPort("report").Eval(ctx).actions == [str(cmd.action), str(cmd2.action)]
 
 
 def test_planner_stops_on_goal_budget_and_no_applicable_action():
