@@ -155,14 +155,17 @@ def _end_position(text: str) -> tuple[int, int]:
     return len(lines), len(lines[-1]) + 1
 
 
+@lru_cache(maxsize=4096)
 def parse_term(text: str, what: str = "term"):
-    """One body (a conjunction), e.g. a query ``goal:t`` or evidence ``coordX(o1):0 ~= 3``."""
+    """One body (a conjunction), e.g. a query ``goal:t`` or evidence ``coordX(o1):0 ~= 3``.
+    Cached: queries and actions repeat at every step of a planner or filter (terms are immutable)."""
     items = parse_text(f"'$q' := {text.strip().rstrip('.')} .", source=what)
     if len(items) != 1 or items[0].kind != "clause":
         raise DCSyntaxError(f"{what}: expected one body, got {text!r}")
     return items[0].body
 
 
+@lru_cache(maxsize=4096)
 def parse_single(text: str, what: str = "term"):
     """One term, e.g. a random variable ``coordX(o1):t`` or an action ``tap(o1,right,10)``."""
     body = parse_term(text, what)

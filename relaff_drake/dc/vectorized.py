@@ -189,6 +189,9 @@ class Compiler:
         self.active: list = []  # ground variables / predicates being computed (recursion check)
         self.logw: list = []
         self.state_keys = self.an.state_keys()
+        # mask register -> the set of (register, polarity) literals it is the conjunction of; lets
+        # provably disjoint clause bodies (a frame rule's D vs \+ D) skip their runtime overlap check
+        self.lits: dict = {}
 
     # ---- registers and ops ------------------------------------------------------------------------
     def reg(self, kind, support=None) -> Reg:
@@ -243,7 +246,23 @@ class Compiler:
             return b
         if b is None:
             return a
-        return self.fn(np.logical_and, [a, b], "bool")
+        if a is b:
+            return a
+        o = self.fn(np.logical_and, [a, b], "bool")
+        self.lits[o.i] = self._lits(a) | self._lits(b)
+        return o
+
+    def _lits(self, m) -> frozenset:
+        return self.lits.get(m.i, frozenset({(m.i, True)}))
+
+    def disjoint(self, a, b) -> bool:
+        """True when masks a and b can never hold in the same particle (x and not x as conjuncts)."""
+        if a is False or b is False:
+            return True
+        if a is None or b is None:
+            return False
+        la, lb = self._lits(a), self._lits(b)
+        return any((r, not pol) in lb for r, pol in la)
 
     def m_or(self, ms):
         ms = [m for m in ms if m is not False]
@@ -261,7 +280,12 @@ class Compiler:
             return False
         if m is False:
             return None
-        return self.fn(np.logical_not, [m], "bool")
+        o = self.fn(np.logical_not, [m], "bool")
+        lm = self._lits(m)
+        if len(lm) == 1:
+            (r, pol), = lm
+            self.lits[o.i] = frozenset({(r, not pol)})
+        return o
 
     def eq(self, x, y):
         """Mask where x == y (registers or ground terms)."""
@@ -665,7 +689,7 @@ class Compiler:
             for j in range(i + 1, len(samples)):
                 ci, mi, _vi, pi, _ = samples[i][:5]
                 cj, mj, _vj, pj, _ = samples[j][:5]
-                if ci.clause is cj.clause and _same_params(pi, pj):
+                if (ci.clause is cj.clause and _same_params(pi, pj)) or self.disjoint(mi, mj):
                     continue
                 both = self.m_and(mi, mj)
                 if both is False:
