@@ -5,7 +5,9 @@ applicable first actions, and its success in the model world on the four goals.
     .venv/bin/python benchmarks/bench_planner.py --no-sweep --objects 2 3 6
     .venv/bin/python benchmarks/bench_planner.py --no-timing --configs 10
 
-Timing: random scenes of n objects (sprism/bprism, seeded), goal 4 (rarely reached, so nearly
+Timing: first, scenes with the anchors' numbers of applicable first actions (8, 12, 16 for 2, 3, 6
+objects: the original DC system took 4.3 s, 9.5 s, 21 s there; the goal is 10, 15, 30 ms); then
+random scenes of n objects (sprism/bprism, seeded), goal 4 (rarely reached, so nearly
 every episode runs the full horizon: the slow case), the hand-written paper-style model
 tests/fixtures/planner/paper_model.dc, the shipped IK maps. Per scene: the first planning step
 (cold: it compiles the engine's plans), then repeated warm steps; CPU time of this process (the
@@ -68,6 +70,29 @@ def random_scene(n: int, seed: int):
     raise RuntimeError(f"could not place {n} objects")
 
 
+def first_action_count(scene) -> int:
+    """The applicable first actions as planning/applicability.dc counts them (reachability and
+    occlusion; two distances per arm and kind), computed directly to pick scenes quickly."""
+    from planning.domain import action_spaces
+
+    spaces, k = action_spaces(), 0
+    for o in scene.objects:
+        if any(s.y < o.y and abs(s.x - o.x) < 10 for s in scene.objects if s is not o):
+            continue
+        k += 2 * sum(bool(spaces(arm, kind, o.x, o.y)) for arm, kind in spaces.tables)
+    return k
+
+
+def anchor_scene(n: int, k: int):
+    """The first random scene of n objects with exactly k applicable first actions (the anchors'
+    8, 12, 16 for 2, 3, 6 objects)."""
+    for seed in range(1000, 6000):
+        scene = random_scene(n, seed)
+        if first_action_count(scene) == k:
+            return scene
+    raise RuntimeError(f"no scene of {n} objects with {k} first actions")
+
+
 def time_scene(scene, goal: int, repeats: int, episodes: int, horizon: int) -> dict:
     domain = build_domain(scene, load_goal(goal), MODEL)
     t0 = time.perf_counter()
@@ -84,6 +109,95 @@ def time_scene(scene, goal: int, repeats: int, episodes: int, horizon: int) -> d
             "wall_med_ms": 1e3 * float(np.median(wall))}
 
 
+def linearity(args) -> None:
+    """One scene (the six-object anchor), the first actions restricted to the first k of them: the
+    time against k at a fixed number of objects."""
+    scene = anchor_scene(6, 16)
+    domain = build_domain(scene, load_goal(args.goal), MODEL)
+    names = list(plan(domain, episodes=args.episodes, horizon=args.horizon, rng=0).q)
+    print("\n| six-object anchor scene, first actions | CPU best ms | best ms / first action |")
+    print("|---|---|---|")
+    ks, ts = [], []
+    for k in (1, 2, 4, 8, 12, 16):
+        cpu = []
+        for r in range(args.repeats):
+            c0 = time.process_time()
+            plan(domain, episodes=args.episodes, horizon=args.horizon, rng=r + 1, first_actions=names[:k])
+            cpu.append(time.process_time() - c0)
+        ks.append(k)
+        ts.append(1e3 * min(cpu))
+        print(f"| {k} | {ts[-1]:.1f} | {ts[-1] / k:.2f} |", flush=True)
+    b, a = np.polyfit(ks, ts, 1)
+    print(f"\nfit: best CPU ms = {a:.1f} + {b:.2f} * first actions (six objects)")
+
+
+def profile(args) -> None:
+    """Where a planning step's time goes (six-object anchor scene): per engine call, the plan runs
+    (each compiled plan is a list of numpy ops run on one group of particles), the ops they execute,
+    the particles per run, and CPU time inside plan runs versus the rest."""
+    from relaff_drake.dc.vectorized import Plan
+
+    scene = anchor_scene(6, 16)
+    domain = build_domain(scene, load_goal(args.goal), MODEL)
+    plan(domain, episodes=args.episodes, horizon=args.horizon, rng=0)
+    stats: dict = {}
+    current = ["planner"]
+    real_run = Plan.run
+
+    def run(self, env):
+        c0 = time.process_time()
+        out = real_run(self, env)
+        st = stats.setdefault(current[0], {"calls": 0, "runs": 0, "ops": 0, "particles": 0, "cpu": 0.0, "in_runs": 0.0})
+        st["runs"] += 1
+        st["ops"] += len(self.ops)
+        st["particles"] += env.n
+        st["in_runs"] += time.process_time() - c0
+        return out
+
+    eng = domain.engine
+    wrapped = {}
+    for name in ("step", "applicable", "holds"):
+        f = getattr(eng, name)
+
+        def call(*a, _f=f, _n=name, **k):
+            current[0] = _n
+            c0 = time.process_time()
+            out = _f(*a, **k)
+            st = stats.setdefault(_n, {"calls": 0, "runs": 0, "ops": 0, "particles": 0, "cpu": 0.0, "in_runs": 0.0})
+            st["calls"] += 1
+            st["cpu"] += time.process_time() - c0
+            current[0] = "planner"
+            return out
+        wrapped[name] = call
+    Plan.run = run
+    try:
+        for name, fn in wrapped.items():
+            setattr(eng, name, fn)
+        c0 = time.process_time()
+        reps = max(3, args.repeats)
+        for r in range(reps):
+            plan(domain, episodes=args.episodes, horizon=args.horizon, rng=r + 1)
+        total = (time.process_time() - c0) / reps
+    finally:
+        Plan.run = real_run
+        for name in wrapped:
+            delattr(eng, name)
+    print(f"\n## Where the time goes: six-object anchor scene, goal {args.goal}, {1e3 * total:.1f} ms CPU per planning step\n")
+    print("| engine call | calls | plan runs | ops run | mean particles per run | CPU ms | of it in plan runs | us per op run |")
+    print("|---|---|---|---|---|---|---|---|")
+    rest = total
+    for name in ("step", "applicable", "holds"):
+        st = stats.get(name)
+        if not st:
+            continue
+        cpu = st["cpu"] / reps
+        rest -= cpu
+        print(f"| {name} | {st['calls'] / reps:.0f} | {st['runs'] / reps:.0f} | {st['ops'] / reps:.0f} | "
+              f"{st['particles'] / max(st['runs'], 1):.0f} | {1e3 * cpu:.1f} | {1e3 * st['in_runs'] / reps:.1f} | "
+              f"{1e6 * st['in_runs'] / max(st['ops'], 1):.1f} |")
+    print(f"| planner (sampling the policy, bookkeeping) | | | | | {1e3 * rest:.1f} | | |")
+
+
 def timing(args) -> None:
     print(f"## Planning step, N_e = {args.episodes}, d = {args.horizon}, goal {args.goal}, "
           f"{args.scenes} scenes per size, {args.repeats} warm repeats each")
@@ -92,6 +206,12 @@ def timing(args) -> None:
     print("| objects | first actions | cold ms | CPU median ms | CPU best ms | wall median ms | best ms / first action |")
     print("|---|---|---|---|---|---|---|")
     rows = []
+    for n, k in ((2, 8), (3, 12), (6, 16)) if args.anchors else ():
+        r = time_scene(anchor_scene(n, k), args.goal, args.repeats, args.episodes, args.horizon)
+        rows.append(r)
+        print(f"| {n} (anchor) | {r['first_actions']} | {r['cold_ms']:.0f} | {r['cpu_med_ms']:.1f} | "
+              f"{r['cpu_best_ms']:.1f} | {r['wall_med_ms']:.1f} | {r['cpu_best_ms'] / r['first_actions']:.2f} |",
+              flush=True)
     for n in args.objects:
         for s in range(args.scenes):
             r = time_scene(random_scene(n, s), args.goal, args.repeats, args.episodes, args.horizon)
@@ -99,6 +219,8 @@ def timing(args) -> None:
             per = r["cpu_best_ms"] / r["first_actions"] if r["first_actions"] else float("nan")
             print(f"| {n} | {r['first_actions']} | {r['cold_ms']:.0f} | {r['cpu_med_ms']:.1f} | "
                   f"{r['cpu_best_ms']:.1f} | {r['wall_med_ms']:.1f} | {per:.2f} |", flush=True)
+    if args.anchors:
+        linearity(args)
     k = np.array([r["first_actions"] for r in rows], float)
     t = np.array([r["cpu_best_ms"] for r in rows])
     if len(set(k)) > 1:
@@ -147,11 +269,16 @@ def main() -> None:
     ap.add_argument("--horizon", type=int, default=4)
     ap.add_argument("--configs", type=int, default=5, help="model-world scenes per (goal, objects)")
     ap.add_argument("--sweep-objects", type=int, nargs="+", default=[2, 3])
+    ap.add_argument("--no-anchors", dest="anchors", action="store_false",
+                    help="skip the scenes with the anchors' 8, 12, 16 first actions for 2, 3, 6 objects")
+    ap.add_argument("--profile", action="store_true", help="where a six-object planning step spends its time")
     ap.add_argument("--no-timing", action="store_true")
     ap.add_argument("--no-sweep", action="store_true")
     args = ap.parse_args()
     if not args.no_timing:
         timing(args)
+    if args.profile:
+        profile(args)
     if not args.no_sweep:
         sweep(args)
 

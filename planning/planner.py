@@ -85,7 +85,7 @@ def start_particles(domain: Domain, start: ParticleSet | None, rng: np.random.Ge
 
 def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DEFAULT_EPISODES,
          horizon: int = DEFAULT_HORIZON, rng: np.random.Generator | int = 0,
-         p_goal_all: bool = False) -> PlanResult:
+         p_goal_all: bool = False, first_actions=None) -> PlanResult:
     """One planning step (Algorithm 1).
 
     Args:
@@ -97,6 +97,7 @@ def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DE
         horizon: d, actions per episode (the first included).
         rng: a Generator or a seed.
         p_goal_all: estimate p_goal for every first action (one more full step), not only the best.
+        first_actions: consider only these first actions (texts; those not applicable are ignored).
     Returns:
         The PlanResult.
     """
@@ -109,6 +110,9 @@ def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DE
     w0 = ps0.weights()
     _names, app0 = eng.applicable(ps0, domain.applicable_pattern, rng, actions=domain.action_terms)
     first = np.flatnonzero(w0 @ app0 >= 0.5)
+    if first_actions is not None:
+        wanted = set(first_actions)
+        first = np.array([c for c in first if domain.actions[c] in wanted], dtype=np.intp)
     holds0, _ = eng.holds(ps0, domain.goal_query, rng)
     goal_holds = bool(w0 @ holds0 >= 0.5)
     if first.size == 0:

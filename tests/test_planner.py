@@ -74,6 +74,12 @@ def test_last_action_is_sampled_only_for_the_best_first_actions(tmp_path):
     assert " -" in q_table(fast).splitlines()[-1]  # p_goal not estimated for that row
 
 
+def test_first_actions_can_be_restricted(tmp_path):
+    d = make_domain(tmp_path, "goal:t := coordX(o1):t ~= X, X > 15.")
+    r = plan(d, episodes=20, rng=0, first_actions=["push(o1,right,25)", "tap(o1,left,10)"])
+    assert r.q == {"push(o1,right,25)": -3.0}  # the left tap is not applicable here
+
+
 def test_unreachable_goal_gives_minus_horizon(tmp_path):
     d = make_domain(tmp_path, "goal:t := coordX(o1):t ~= X, X > 1000.")
     for horizon in (1, 3, 4):
@@ -180,3 +186,20 @@ def test_all_first_actions_share_one_particle_array(tmp_path, monkeypatch):
     assert sizes[:2] == [400, 300] and len(sizes) == 3 and sizes[2] < 300
 
 
+
+
+def test_action_spaces_lookup_agrees_with_the_ik_reachability():
+    # reachable/4 is planning.reachability.reachable tabulated on a 0.5 cm grid: exact on the grid,
+    # and off it wrong only within a quarter grid step of an action space's border.
+    from planning.domain import action_spaces
+    from planning.reachability import reachable
+
+    spaces = action_spaces()
+    rng = np.random.default_rng(0)
+    x, y = rng.uniform(-50, 50, 20000), rng.uniform(5, 75, 20000)
+    gx, gy = np.round(x * 2) / 2, np.round(y * 2) / 2
+    for arm, kind in spaces.tables:
+        assert (spaces(arm, kind, gx, gy) == reachable(arm, kind, gx, gy)).all(), (arm, kind)
+        assert (spaces(arm, kind, x, y) == reachable(arm, kind, x, y)).mean() > 0.97, (arm, kind)
+    assert not spaces("left", "tap", np.array([400.0]), np.array([-90.0]))[0]  # off the grid: unreachable
+    assert not spaces("both", "tap", 0.0, 30.0).any()  # no two-arm tap
