@@ -50,6 +50,8 @@ def run(args) -> int:
         from pydrake.geometry import Meshcat
 
         meshcat = Meshcat()
+        # Look at the table from above the robot's right shoulder (world: m).
+        meshcat.SetCameraPose(camera_in_world=[0.7, -0.4, 0.8], target_in_world=[0.0, 0.35, 0.0])
         if args.meshcat:
             print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
     outcome = simulate_action(scene, action, meshcat=meshcat, record_html=args.record, check_reach=False)
