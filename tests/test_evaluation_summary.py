@@ -56,6 +56,7 @@ def test_rows_are_means_and_stds_over_the_goal_means_as_in_the_paper():
     assert s["plan_seconds"]["by_objects"]["6"]["median"] == pytest.approx(0.06)
     assert s["episode_seconds"]["total"] == pytest.approx(240.0)
     assert (s["episodes"], s["errors"], s["timeouts"]) == (120, 0, 0)
+    assert s["stop_reasons"] == {"not given": 120}
 
 
 def test_an_episode_that_raised_is_a_goal_failure_and_unknown_for_the_skills():
@@ -65,6 +66,11 @@ def test_an_episode_that_raised_is_a_goal_failure_and_unknown_for_the_skills():
     assert cell["motor_success"] == pytest.approx(4 / 9)  # 4 of the 9 known
     assert cell["actions"] == pytest.approx(0.9)  # the raised one executed none
     assert s["errors"] == 1
+    recs = paper_like_records(error_cell=(1, 2, 0))
+    for r in recs[1:]:
+        r["stop_reason"] = "goal" if r["success"] else "budget"
+    assert summarize(recs)["stop_reasons"] == {"goal": 73, "budget": 46, "error": 1}
+    assert "Stops: goal 73, budget 46, error 1." in table8(summarize(recs))
 
 
 def test_table8_markdown():

@@ -11,7 +11,8 @@ An episode function is ``fn(scene, goal, options) -> dict`` and returns at least
 
 (`relaff_drake.evaluation.criteria` computes both criteria from the ground truth), and may add
 ``motor_ok_steps`` / ``perception_ok_steps`` (a bool per action / per perception
-snapshot, for the "per action execution" row of Table 8) and any other JSON values (kept as they
+snapshot, for the "per action execution" row of Table 8), ``stop_reason`` (why the loop stopped:
+"goal", "budget", "no applicable action", ...; counted in the summary) and any other JSON values (kept as they
 are). The harness adds who the episode was and how it ended:
 
     scene_index, seed, name, goal, objects, status ("ok" | "error" | "timeout"), error (text or

@@ -60,6 +60,18 @@ def _seconds(values: list[float]) -> dict:
             "max": max(values)}
 
 
+def _stop_reasons(records: list[dict]) -> dict[str, int]:
+    """How episodes ended: the loop's ``stop_reason`` ("goal", "budget", "no applicable action", ...),
+    or the harness's status for those that raised or timed out; most frequent first."""
+    counts: dict[str, int] = defaultdict(int)
+    for r in records:
+        if r.get("status", "ok") == "ok":
+            counts[r.get("stop_reason") or "not given"] += 1
+        else:
+            counts[r["status"]] += 1
+    return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
 def summarize(records: list[dict]) -> dict:
     """The ``summary`` of results.json from a run's episode records.
 
@@ -89,6 +101,7 @@ def summarize(records: list[dict]) -> dict:
         "cells": cells,
         "by_objects": by_objects,
         "all_goals": {"cells": len(cells), **_over_cells(cells)},
+        "stop_reasons": _stop_reasons(records),
         "per_action": {"motor_success": _steps(records, "motor_ok_steps"),
                        "perception_success": _steps(records, "perception_ok_steps")},
         "plan_seconds": {"all": _seconds(plan), "by_objects": plan_by_objects},

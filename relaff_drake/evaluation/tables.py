@@ -52,6 +52,9 @@ def table8(summary: dict, perfect_world: dict | None = None) -> str:
              "(goal, objects) cells (All goals).")
     if perfect_world is not None:
         text += f" Perfect world: {perfect_world['episodes']} episodes in the model world."
+    stops = summary.get("stop_reasons") or {}
+    if stops:
+        text += " Stops: " + ", ".join(f"{k} {v}" for k, v in stops.items()) + "."
     if pm["count"] or pp["count"]:
         text += f" Per action: {pm['count']} actions, {pp['count']} perception snapshots."
     return text + "\n"
