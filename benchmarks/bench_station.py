@@ -19,7 +19,7 @@ from planning.motor_skills import CONTACT_HEIGHT_M, ObjectBelief
 from relaff_drake.actions import parse_action
 from relaff_drake.scene import parse_scene
 
-TWO = [("o1", "sprism_a", 0, 40), ("o2", "bprism_a", 22, 42)]
+TWO = [("o1", "sprism_a", 0, 40), ("o2", "bprism_a", 22, 35)]
 SIX = TWO + [("o3", "sprism_b", -20, 30), ("o4", "bprism_b", 25, 55), ("o5", "lbar", -15, 60),
              ("o6", "sprism_a", 10, 25)]
 ACTIONS = ("tap(o1,right,10)", "push(o1,left,15)", "push(o1,both,15)")

@@ -26,7 +26,7 @@ from relaff_drake.scene import Scene
 Pose = tuple[float, float, float]  # (x_cm, y_cm, yaw_deg), table frame
 # A generous bound on one action's simulated time; the executor normally ends it much earlier.
 MAX_ACTION_TIME_S = 12.0
-SETTLE_TIME_S = 0.2
+SETTLE_TIME_S = 0.1
 
 
 @dataclass

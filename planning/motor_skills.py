@@ -39,8 +39,13 @@ RETREAT_LIFT_M = 0.10
 TWO_ARM_MIN_SPACING_CM = 7.5
 HAND_WIDTH_CM = R.HAND_WIDTH_M * 100
 # Speeds: the stroke (hand, m/s) and joint-space moves (rad/s, the largest joint).
-STROKE_SPEED_M_S = 0.2
-JOINT_SPEED_RAD_S = 3.0
+STROKE_SPEED_M_S = 0.25
+JOINT_SPEED_RAD_S = 4.0
+# Durations (s) of the short Cartesian pieces: the descent onto the pre-action pose, the release
+# off the object, the lift that starts the retreat.
+DESCENT_S = 0.3
+RELEASE_S = 0.2
+LIFT_S = 0.3
 MIN_SEGMENT_S = 0.3
 KNOT_SPACING_M = 0.02
 # Consecutive knots of a Cartesian line may differ by at most this in any joint (no branch jumps).
@@ -430,7 +435,7 @@ class MotorSkills:
         starts = {s.arm: s.start_W for s in strokes}
         above = {s.arm: s.start_W + np.array([0, 0, APPROACH_LIFT_M]) - s.direction_W * APPROACH_BACK_M
                  for s in strokes}
-        lift, _ = self._line(strokes, starts, above, q_pre, 0.4, "approach", guarded=True, allow_short=True)
+        lift, _ = self._line(strokes, starts, above, q_pre, DESCENT_S, "approach", guarded=True, allow_short=True)
         T = lift.duration
         descent_times = T - lift.times[::-1] if len(lift.times) > 1 else np.array([0.0])
         descent_knots = lift.knots[::-1]
@@ -454,7 +459,7 @@ class MotorSkills:
         # Release: back off the object (contact is expected here, so no guard), then retreat home.
         here = {s.arm: self.ik.contact_point_W(s.arm, s.kind, q) for s in strokes}
         back = {a: p - strokes[0].direction_W * RELEASE_BACK_M + np.array([0, 0, 0.01]) for a, p in here.items()}
-        release, _ = self._line(strokes, here, back, q, 0.25, "release", guarded=False, allow_short=True)
+        release, _ = self._line(strokes, here, back, q, RELEASE_S, "release", guarded=False, allow_short=True)
         segments.append(release)
         q = release.knots[-1]
         segments.extend(self.plan_retreat(q, strokes))
@@ -464,7 +469,7 @@ class MotorSkills:
         """Lift the acting hands straight up, then move every joint home (guarded)."""
         here = {s.arm: self.ik.contact_point_W(s.arm, s.kind, q_now) for s in strokes}
         up = {a: p + np.array([0, 0, RETREAT_LIFT_M]) for a, p in here.items()}
-        lift, _ = self._line(strokes, here, up, q_now, 0.35, "retreat", guarded=True, allow_short=True,
+        lift, _ = self._line(strokes, here, up, q_now, LIFT_S, "retreat", guarded=True, allow_short=True,
                              keep_face=False)
         home = self._joint_move(lift.knots[-1], self.q_home, "retreat", guarded=True,
                                 arms=tuple(s.arm for s in strokes), via="start")
