@@ -20,8 +20,10 @@ poses for the ``truth`` ablation), and only this module's harness reads ground t
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -30,10 +32,10 @@ from relaff_drake.observation import ObservedObject
 from relaff_drake.scene import Scene
 
 PERCEPTIONS = ("stereo", "truth")
+# What exploration observed (relaff explore), for the motor-skill criterion when it exists.
+DEFAULT_EXPLORATION = Path(__file__).resolve().parents[1] / "data" / "exploration.csv"
 # The truth ablation reports exact poses with this sigma: the filter needs some spread.
 TRUTH_SIGMA_CM = 0.3
-# Perception counts as right (the paper's "perceptual skills success") within this of the truth.
-PERCEPTION_OK_CM = 2.0
 # Simulated time allowed per action (the executor normally ends one in 3-5 s) and for the start.
 TIME_PER_ACTION_S = 14.0
 START_TIME_S = 1.0
@@ -54,6 +56,8 @@ class LoopOptions:
         seed: every random number of the run (planner, filter, faults) derives from it.
         model: the affordance program (default models/affordances/default.dc).
         perception_noise_cm, missed_detection: perception faults (relaff_drake/evaluation/faults.py).
+        exploration: the exploration CSV whose true effects define motor-skill success (default
+            data/exploration.csv when it exists, else the estimator's model-prediction check).
     """
 
     perception: str = "stereo"
@@ -65,6 +69,7 @@ class LoopOptions:
     model: str | None = None
     perception_noise_cm: float = 0.0
     missed_detection: float = 0.0
+    exploration: str | None = None
 
     def __post_init__(self):
         if self.perception not in PERCEPTIONS:
@@ -84,8 +89,10 @@ class LoopResult:
         actions: the commanded actions in order; steps: the planner's decisions (LoopStep.to_dict()
             plus, per step, the true poses at its snapshot under "truth").
         initial, final: true poses {id: (x, y, yaw_deg)}; sim_seconds, wall_seconds.
-        motor_ok_steps: per action, whether its observed effect was one the model predicts;
-        perception_ok_steps: per snapshot, whether every object was seen within PERCEPTION_OK_CM.
+        motor_ok_steps: per action, the paper's motor-skill success (see ``motor_criterion``);
+        perception_ok_steps: per snapshot, every seen object's centre and size within 2 cm.
+        motor_criterion: "exploration envelope" (true effects inside what exploration saw) or
+            "model prediction" (the estimator's p-value check, when there is no exploration data).
         record_path: the replay written, if any.
     """
 
@@ -102,6 +109,7 @@ class LoopResult:
     wall_seconds: float
     notes: list[str] = field(default_factory=list)
     record_path: str | None = None
+    motor_criterion: str = "model prediction"
 
     def to_json(self) -> dict:
         def poses(d):
@@ -112,7 +120,7 @@ class LoopResult:
                 "motor_ok_steps": self.motor_ok_steps, "perception_ok_steps": self.perception_ok_steps,
                 "plan_seconds": [round(s, 4) for s in self.plan_seconds],
                 "sim_seconds": round(self.sim_seconds, 3), "wall_seconds": round(self.wall_seconds, 2),
-                "notes": self.notes, "record": self.record_path}
+                "motor_criterion": self.motor_criterion, "notes": self.notes, "record": self.record_path}
 
 
 # ---- perception stand-ins ---------------------------------------------------------------------------
@@ -366,16 +374,14 @@ def run_loop(scene: Scene, goal, options: LoopOptions = LoopOptions(), *, meshca
                            f"({len(report.actions)} actions commanded)")
     final = object_poses_cm(plant, plant_context, scene.ids)
     steps = [_step_dict(s, snapshots) for s in report.steps]
-    motor_ok, perception_ok, notes = [], [], []
-    for i, snap in enumerate(snapshots):
-        b = snap["belief"]
-        notes.extend(b.notes)
-        perception_ok.append(_perception_ok(scene, b, snap["truth"]))
-        if i > 0:
-            motor_ok.append(bool(b.effect_predicted) and b.action is not None)
+    notes = [n for snap in snapshots for n in snap["belief"].notes]
+    envelope = _envelope(options.exploration, notes)
+    perception_ok = [_perception_ok(scene, snap["belief"], snap["truth"]) for snap in snapshots]
+    motor_ok = [_motor_ok(scene, before, after, envelope) for before, after in zip(snapshots, snapshots[1:])]
     return LoopResult(true_goal_holds(goal, scene, final), report.reason, report.actions, steps, initial, final,
                       motor_ok, perception_ok, [s.plan_seconds for s in report.steps if s.plan_seconds is not None],
-                      root.get_time(), time.perf_counter() - t_wall, notes, record_html)
+                      root.get_time(), time.perf_counter() - t_wall, notes, record_html,
+                      "exploration envelope" if envelope is not None else "model prediction")
 
 
 def _step_dict(step, snapshots) -> dict:
@@ -388,18 +394,63 @@ def _step_dict(step, snapshots) -> dict:
 
 
 def _perception_ok(scene: Scene, belief, truth: dict) -> bool:
+    """The paper's perceptual skill on one snapshot (relaff_drake/evaluation/criteria.py): every seen
+    object's centre and size within 2 cm of the truth (size: perception's expected paper size of the
+    true model; an object whose size could not be measured is judged on its centre)."""
     from perception.pipeline import expected_size_cm
+    from relaff_drake.evaluation.criteria import perception_ok
 
+    observed, true = {}, {}
     for o in scene.objects:
+        true[o.id] = ((truth[o.id][0], truth[o.id][1]), (expected_size_cm(o.model),))
         est = belief.objects.get(o.id)
-        if est is None or not est.seen:
-            return False
-        obs = est.last_observation
-        if np.hypot(obs.x - truth[o.id][0], obs.y - truth[o.id][1]) > PERCEPTION_OK_CM:
-            return False
-        if obs.size_cm is not None and abs(obs.size_cm - expected_size_cm(o.model)) > PERCEPTION_OK_CM:
-            return False
-    return True
+        if est is not None and est.seen:
+            obs = est.last_observation
+            size = obs.size_cm if obs.size_cm is not None else true[o.id][1][0]
+            observed[o.id] = ((obs.x, obs.y), (size,))
+    return perception_ok(observed, true)
+
+
+def _motor_ok(scene: Scene, before: dict, after: dict, envelope) -> bool:
+    """The paper's motor skill for the action between two snapshots: its true effect is one
+    exploration saw (criteria.EffectEnvelope), or, without exploration data, the estimator's verdict
+    that the observed effect is one the model predicts. An action the arm could not start fails."""
+    from relaff_drake.actions import parse_action
+
+    belief = after["belief"]
+    if belief.action is None:
+        return False
+    if envelope is None:
+        return bool(belief.effect_predicted)
+    action = parse_action(belief.action)
+    b, a = before["truth"], after["truth"]
+    disp = {oid: (a[oid][0] - b[oid][0], a[oid][1] - b[oid][1]) for oid in scene.ids}
+    turn = (a[action.obj][2] - b[action.obj][2] + 180.0) % 360.0 - 180.0
+    others = [(scene.object(oid).shape, disp[oid]) for oid in scene.ids if oid != action.obj]
+    return envelope.effect_observed(action, scene.object(action.obj).shape, disp[action.obj], others, turn)
+
+
+@functools.lru_cache(maxsize=4)
+def _envelope_of(path: str, mtime: float):
+    from relaff_drake.evaluation.criteria import EffectEnvelope
+
+    return EffectEnvelope.from_csv(path)
+
+
+def _envelope(path, notes: list):
+    """The exploration effects to judge motor skills by (None: judge by the model's prediction)."""
+    if path is None:
+        try:
+            return _envelope_of(str(DEFAULT_EXPLORATION), DEFAULT_EXPLORATION.stat().st_mtime)
+        except FileNotFoundError:
+            return None
+        except (UserError, ValueError) as e:  # e.g. an exploration run still writing its first rows
+            notes.append(f"motor skills judged by the model's prediction: {DEFAULT_EXPLORATION} is unusable ({e})")
+            return None
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"exploration data {path}: no such file (the motor-skill criterion reads it)")
+    return _envelope_of(str(path), path.stat().st_mtime)
 
 
 def run_episode(scene: Scene, goal: int, options) -> dict:
@@ -425,4 +476,5 @@ def run_episode(scene: Scene, goal: int, options) -> dict:
     return {"success": r.success, "actions": r.actions, "motor_ok": all(r.motor_ok_steps),
             "perception_ok": all(r.perception_ok_steps), "plan_seconds": r.plan_seconds,
             "motor_ok_steps": r.motor_ok_steps, "perception_ok_steps": r.perception_ok_steps,
-            "steps": r.steps, "reason": r.reason, "sim_seconds": round(r.sim_seconds, 3)}
+            "steps": r.steps, "stop_reason": r.reason, "motor_criterion": r.motor_criterion,
+            "sim_seconds": round(r.sim_seconds, 3)}

@@ -90,3 +90,28 @@ def test_run_episode_with_stereo_perception_gives_a_valid_record():
         for o in step["belief"]["objects"]:
             tx, ty = step["truth"][o["id"]]
             assert o["seen"] and abs(o["seen_x"] - tx) < 2 and abs(o["seen_y"] - ty) < 2
+
+
+def test_motor_criterion_judges_true_effects_against_exploration():
+    import numpy as np
+
+    from diagrams.closed_loop import _motor_ok
+    from relaff_drake.evaluation.criteria import EffectEnvelope
+
+    class B:  # the part of a Belief the criterion reads
+        def __init__(self, action, predicted=True):
+            self.action, self.effect_predicted = action, predicted
+
+    env = EffectEnvelope({("push", "left", 15.0, "sprism"): (np.array([-1.0, 12.0]), np.array([1.0, 15.0]))})
+    before = {"belief": B(None), "truth": {"o1": (10, 35, 0), "o2": (12, 55, 0)}}
+    pushed = {"belief": B("push(o1,left,15)"), "truth": {"o1": (10.2, 48.5, 3), "o2": (12, 55, 0)}}
+    assert _motor_ok(PAPER, before, pushed, env)
+    short = {"belief": B("push(o1,left,15)"), "truth": {"o1": (10.2, 40, 3), "o2": (12, 55, 0)}}
+    assert not _motor_ok(PAPER, before, short, env)  # moved less than exploration ever saw
+    spun = {"belief": B("push(o1,left,15)"), "truth": {"o1": (10.2, 48.5, 45), "o2": (12, 55, 0)}}
+    assert not _motor_ok(PAPER, before, spun, env)  # turned by more than 30 degrees
+    hit = {"belief": B("push(o1,left,15)"), "truth": {"o1": (10.2, 48.5, 3), "o2": (12, 60, 0)}}
+    assert not _motor_ok(PAPER, before, hit, env)  # a secondary effect exploration never saw
+    assert not _motor_ok(PAPER, before, {"belief": B(None), "truth": before["truth"]}, env)  # not executed
+    # Without exploration data: the estimator's verdict.
+    assert _motor_ok(PAPER, before, short, None) and not _motor_ok(PAPER, before, {**short, "belief": B("x", False)}, None)
