@@ -185,3 +185,15 @@ def test_rows_without_a_stroke_are_left_out_unless_asked():
     kept = learn(rows, truth=True, keep_failed=True)
     assert kept.n_used == 100
     assert kept.actions[("tap", 10.0, "right")].main["sprism"][0].dist.intercept < 9.5
+
+
+def test_written_variance_is_predictive_and_shrinks_small_samples():
+    from relaff_drake.learning.lcg import LinearGaussian, predictive_variance
+
+    tiny = LinearGaussian(8.0, (), 0.01, 5)  # five nearly equal samples
+    assert predictive_variance(tiny, 0.5) == pytest.approx((4 * 0.5 + 5 * 0.01) / 9 * (1 + 1 / 5))
+    big = LinearGaussian(8.0, (0.5, 0.0), 0.41, 2000)
+    assert predictive_variance(big, 5.0) == pytest.approx(0.41, rel=0.03)  # data dominates
+    model = learn(synthetic_rows(TAP10, 600, seed=23), truth=True)
+    fit = model.actions[("tap", 10.0, "right")].pairs[("sprism", "sprism")].displX
+    assert fit.variance > fit.dist.variance and fit.variance == pytest.approx(fit.dist.variance, rel=0.1)

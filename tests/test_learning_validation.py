@@ -35,14 +35,14 @@ def test_samples_of_the_written_program_match_the_fitted_gaussians(learned, engi
     fx, fy = am.main["sprism"]
     for name, fit in (("displX_main", fx), ("displY_main", fy)):
         s = pred.samples[name][0]
-        sd = np.sqrt(fit.dist.variance)
+        sd = np.sqrt(fit.variance)
         assert s.mean() == pytest.approx(fit.dist.intercept, abs=4 * sd / np.sqrt(n))
-        assert s.var() == pytest.approx(fit.dist.variance, rel=0.25)
-    sec = am.pairs[("sprism", "sprism")].displX.dist
-    mu = sec.mean(np.array([[inside.distX, inside.distY]]))[0]
+        assert s.var() == pytest.approx(fit.variance, rel=0.25)
+    fit = am.pairs[("sprism", "sprism")].displX
+    mu = fit.dist.mean(np.array([[inside.distX, inside.distY]]))[0]
     s = pred.samples["displX_sec"][0]
-    assert s.mean() == pytest.approx(mu, abs=4 * np.sqrt(sec.variance / n))
-    assert s.var() == pytest.approx(sec.variance, rel=0.25)
+    assert s.mean() == pytest.approx(mu, abs=4 * np.sqrt(fit.variance / n))
+    assert s.var() == pytest.approx(fit.variance, rel=0.25)
     # Outside approx_ok no clause defines its displacement: the frame rule keeps it in place.
     assert np.all(pred.samples["displX_sec"][1] == 0) and np.all(pred.samples["displY_sec"][1] == 0)
 

@@ -39,10 +39,12 @@ def _linear(c0: float, cx: float, cy: float) -> str:
 def _fit_comment(fit: EffectFit, what: str) -> str:
     d = fit.dist
     sd = math.sqrt(d.variance)
+    written = f"written variance {num(fit.variance)} (predictive: x(1+p/n)"
+    written += f", shrunk towards the action's pooled {num(fit.prior_variance)})" if fit.prior_variance is not None else ")"
     if fit.source == MIRROR:
-        return f"% {what}: {MIRROR} (fitted there on n={d.n}, sd {sd:.2f} cm)"
+        return f"% {what}: {MIRROR} (fitted there on n={d.n}, ML sd {sd:.2f} cm; {written})"
     pooled = "" if fit.source == OWN else f"; {fit.source} (this configuration alone: n={fit.n_own})"
-    return f"% {what}: n={d.n}, {d.n_params} parameters, ML fit, residual sd {sd:.2f} cm{pooled}"
+    return f"% {what}: n={d.n}, {d.n_params} parameters, ML fit, residual sd {sd:.2f} cm{pooled}; {written}"
 
 
 def _main_clauses(am: ActionModel, act: str) -> list[str]:
@@ -53,7 +55,7 @@ def _main_clauses(am: ActionModel, act: str) -> list[str]:
                 out.append(f"% {var} of a main {shape}: no clause (too few samples even pooled over all main shapes)")
                 continue
             out.append(_fit_comment(fit, f"{var} of the main {shape}"))
-            out.append(f"{var}(M):t ~ gaussian({num(fit.dist.intercept)}, {num(fit.dist.variance)}) := "
+            out.append(f"{var}(M):t ~ gaussian({num(fit.dist.intercept)}, {num(fit.variance)}) := "
                        f"action({act}), shape(M, {shape}).")
     return out
 
@@ -69,7 +71,7 @@ def _pair_clauses(am: ActionModel, main: str, sec: str, pm: PairModel, act: str)
         c0, cx, cy = fit.dist.intercept, *fit.dist.weights
         out.append(_fit_comment(fit, f"{var} of the secondary {sec}, main {main}, inside approx_ok"))
         out.append(
-            f"{var}(S):t ~ gaussian(Mu, {num(fit.dist.variance)}) := action({act}), shape(M, {main}), "
+            f"{var}(S):t ~ gaussian(Mu, {num(fit.variance)}) := action({act}), shape(M, {main}), "
             f"shape(S, {sec}),\n    S \\= M, distX(M, S):t ~= DX, distY(M, S):t ~= DY, {ok},\n"
             f"    Mu is {_linear(c0, cx, cy)}."
         )

@@ -50,6 +50,23 @@ def required_samples(n_params: int) -> int:
     return SAMPLES_PER_PARAMETER * n_params
 
 
+# The written variance is predictive, not the bare ML one: with 5 samples the ML variance is often
+# a tenth of the spread of new data (held-out 95% coverage 37% in our first run). Two standard
+# corrections: an inverse-gamma prior on the variance centred on the action's pooled variance,
+# worth this many samples, and the parameter-uncertainty factor (1 + p/n) of a prediction.
+PRIOR_PSEUDO_SAMPLES = 4
+
+
+def predictive_variance(fit: LinearGaussian, prior_variance: float | None) -> float:
+    """The variance to write for ``fit``: its ML variance shrunk towards ``prior_variance`` (the
+    pooled variance of the action; None: no shrinkage), times (1 + p/n) with p mean parameters."""
+    n, p = fit.n, 1 + len(fit.weights)
+    v = fit.variance
+    if prior_variance is not None:
+        v = (PRIOR_PSEUDO_SAMPLES * prior_variance + n * v) / (PRIOR_PSEUDO_SAMPLES + n)
+    return max(v * (1.0 + p / n), MIN_VARIANCE)
+
+
 def fit_gaussian(x: np.ndarray) -> LinearGaussian | None:
     """ML Gaussian of samples ``x``; None when there are too few samples for its 2 parameters."""
     x = np.asarray(x, float)

@@ -28,7 +28,7 @@ import numpy as np
 from relaff_drake.catalogue import SHAPES
 from relaff_drake.learning import region as rg
 from relaff_drake.learning.geometry import frame_for
-from relaff_drake.learning.lcg import LinearGaussian, fit_gaussian, fit_linear_gaussian
+from relaff_drake.learning.lcg import LinearGaussian, fit_gaussian, fit_linear_gaussian, predictive_variance
 from relaff_drake.learning.schema import ExplorationRow
 
 # The secondary "moved" (the label the region is learned from) when its displacement exceeds this.
@@ -46,11 +46,14 @@ ActionKey = tuple[str, float, str]  # (kind, param, arm)
 
 @dataclass(frozen=True)
 class EffectFit:
-    """One fitted clause: its distribution (weights on (distX, distY) for the secondary) and origin."""
+    """One fitted clause: its ML distribution (weights on (distX, distY) for the secondary), the
+    predictive variance written into the clause (lcg.predictive_variance), and its origin."""
 
     dist: LinearGaussian
     n_own: int  # samples of this exact configuration (for the secondary: inside its region)
     source: str  # OWN, POOL_*, or MIRROR
+    variance: float = float("nan")  # written into the clause
+    prior_variance: float | None = None  # the action's pooled ML variance it was shrunk towards
 
 
 @dataclass(frozen=True)
@@ -174,15 +177,19 @@ def _fit_secondary(kind: str, main: str, sec: str, region: RegionFit, levels, ax
     box = rg.Box(min(u_b), max(u_b), min(v_b), max(v_b))
     own_u, own_v = _uv(kind, levels[0][1])
     n_own = int(box.contains(own_u, own_v).sum())  # this pair's own samples inside its region
+    fits = []
     for source, pool in levels:
         u, v = _uv(kind, pool)
         inside = box.contains(u, v)
         x = np.array([s.sec[axis] for s in pool])[inside]
-        fit = fit_linear_gaussian(x, np.column_stack([u[inside], v[inside]]))
+        fits.append((source, fit_linear_gaussian(x, np.column_stack([u[inside], v[inside]]))))
+    prior = fits[-1][1].variance if fits[-1][1] is not None else None  # pooled over all pairs
+    for source, fit in fits:
         if fit is None:
             continue
         c0, cx, cy = frame.linear_to_raw(fit.intercept, fit.weights[0], fit.weights[1])
-        return EffectFit(LinearGaussian(c0, (cx, cy), fit.variance, fit.n), n_own, source)
+        raw = LinearGaussian(c0, (cx, cy), fit.variance, fit.n)
+        return EffectFit(raw, n_own, source, predictive_variance(raw, prior), prior)
     return None
 
 
@@ -224,10 +231,11 @@ def learn(rows: list[ExplorationRow], truth: bool = False, moved_cm: float = DEF
             fits = []
             for axis in (0, 1):
                 fit = None
-                for source, pool in ((OWN, own), (POOL_MAIN_ALL, samples)):
-                    g = fit_gaussian([s.main[axis] for s in pool])
+                pooled = fit_gaussian([s.main[axis] for s in samples])
+                prior = pooled.variance if pooled is not None else None
+                for source, g in ((OWN, fit_gaussian([s.main[axis] for s in own])), (POOL_MAIN_ALL, pooled)):
                     if g is not None:
-                        fit = EffectFit(g, len(own), source)
+                        fit = EffectFit(g, len(own), source, predictive_variance(g, prior), prior)
                         break
                 fits.append(fit)
             am.main[m] = (fits[0], fits[1])
@@ -258,10 +266,10 @@ def _mirror_effect(fit: EffectFit | None, axis: int) -> EffectFit | None:
     d = fit.dist
     if not d.weights:
         mean = -d.intercept if axis == 0 else d.intercept
-        return EffectFit(replace(d, intercept=mean), fit.n_own, MIRROR)
+        return replace(fit, dist=replace(d, intercept=mean), source=MIRROR)
     c0, cx, cy = d.intercept, *d.weights
     new = (-c0, cx, -cy) if axis == 0 else (c0, -cx, cy)
-    return EffectFit(LinearGaussian(new[0], (new[1], new[2]), d.variance, d.n), fit.n_own, MIRROR)
+    return replace(fit, dist=LinearGaussian(new[0], (new[1], new[2]), d.variance, d.n), source=MIRROR)
 
 
 def mirror_action(am: ActionModel) -> ActionModel:

@@ -131,7 +131,15 @@ def _for_action(program, kind: str, arm: str, param: float):
     """The program without the clauses whose bodies cannot hold under this action (exact: the only
     action fact is this one), so an engine proves a tenth of the bodies."""
     out = program.copy()
-    out.clauses = [c for c in out.clauses if not _other_action(c, kind, arm, param)]
+    kept = [c for c in out.clauses if not _other_action(c, kind, arm, param)]
+    # Keep one (never applicable) clause of each predicate that would vanish, so the program's checks
+    # still see it defined (the frame rules refer to displX/displY whatever the action).
+    keys = {c.key for c in kept}
+    for c in out.clauses:
+        if c.key not in keys:
+            kept.append(c)
+            keys.add(c.key)
+    out.clauses = kept
     return out
 
 
