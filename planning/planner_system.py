@@ -31,6 +31,7 @@ from planning.motor_skills import ObjectBelief
 from planning.planner import DEFAULT_EPISODES, DEFAULT_HORIZON, plan
 from relaff_drake.actions import parse_action
 from relaff_drake.catalogue import CATALOGUE
+from relaff_drake.errors import UserError
 from relaff_drake.estimator import DEFAULT_PARTICLES, Belief, ParticleFilter
 from relaff_drake.observation import ObservedObject
 from relaff_drake.scene import Scene, SceneObject
@@ -84,7 +85,11 @@ class WorldModel:
         """(Domain, ParticleFilter) for the objects of ``scene`` (built on first use)."""
         k = self.key(scene)
         if k not in self._cache:
-            domain = build_domain(scene, self.goal, self.model, reachable=self.reachable)
+            try:
+                domain = build_domain(scene, self.goal, self.model, reachable=self.reachable)
+            except UserError as e:
+                seen = ", ".join(f"{o.id} {o.shape}" for o in scene.objects)
+                raise UserError(f"{e} [the robot perceived: {seen}]") from None
             self._cache[k] = (domain, ParticleFilter(domain.engine, scene.ids, self.n_particles, model_key=k))
         return self._cache[k]
 
