@@ -12,10 +12,11 @@ every episode runs the full horizon: the slow case), the hand-written paper-styl
 tests/fixtures/planner/paper_model.dc, the shipped IK maps. Per scene: the first planning step
 (cold: it compiles the engine's plans), then repeated warm steps; CPU time of this process (the
 fairer number on a shared machine) as median and best, and wall median. The fit at the end is
-best-CPU ms = a + b * (first actions) over all scenes. One core (single-threaded numpy).
+best-CPU ms = a + b * (first actions) on the six-object anchor scene with its first actions
+restricted to 1, 2, 4, ... 16 of them (growth in the number of first actions alone). One core (single-threaded numpy).
 
-Sweep: the evaluation's own scene generator (relaff_drake.evaluation.scenegen), goals 1-4 with 2
-and 3 objects, each scene one model-world episode (planning.model_world.run_episode, budget 4).
+Sweep: the evaluation's own scene generator (relaff_drake.evaluation.scenegen, as `relaff scenes
+--reachable`: every object reachable by some arm), goals 1-4 with 2, 3 (and 6) objects, each scene one model-world episode (planning.model_world.run_episode, budget 4).
 """
 
 from __future__ import annotations
@@ -221,23 +222,17 @@ def timing(args) -> None:
                   f"{r['cpu_best_ms']:.1f} | {r['wall_med_ms']:.1f} | {per:.2f} |", flush=True)
     if args.anchors:
         linearity(args)
-    k = np.array([r["first_actions"] for r in rows], float)
-    t = np.array([r["cpu_best_ms"] for r in rows])
-    if len(set(k)) > 1:
-        b, a = np.polyfit(k, t, 1)
-        r2 = 1 - ((t - (a + b * k)) ** 2).sum() / ((t - t.mean()) ** 2).sum()
-        print(f"\nfit over {len(rows)} scenes: best CPU ms = {a:.1f} + {b:.2f} * first actions (R^2 = {r2:.3f}); "
-              f"load average {os.getloadavg()[0]:.1f} at the end")
+    print(f"load average {os.getloadavg()[0]:.1f} at the end")
 
 
 def sweep(args) -> None:
     from planning.model_world import run_episode
     from relaff_drake.evaluation.records import EpisodeOptions
-    from relaff_drake.evaluation.scenegen import GenerationSpec, generate_scenes
+    from relaff_drake.evaluation.scenegen import GenerationSpec, arm_reach, generate_scenes
 
     spec = GenerationSpec(goals=(1, 2, 3, 4), objects=tuple(args.sweep_objects), configs=args.configs, seed=0)
-    scenes = [s for s, _ in generate_scenes(spec)]
-    print(f"\n## Model world: {len(scenes)} scenes (relaff_drake.evaluation.scenegen, seed 0), "
+    scenes = [s for s, _ in generate_scenes(spec, arm_reach())]
+    print(f"\n## Model world: {len(scenes)} scenes (relaff scenes --reachable, seed 0), "
           f"N_e = {args.episodes}, d = {args.horizon}, budget 4\n")
     print("| goal | objects | episodes | success | mean actions | no applicable action | mean plan ms |")
     print("|---|---|---|---|---|---|---|")

@@ -9,7 +9,9 @@ is the paper's r(s, a | G): -1 for acting in a state where the goal does not hol
 
 Q = -1 when a0 alone reaches the goal, Q = -d when the goal is never reached within the horizon,
 and p_goal(a0) = P(T <= d), the goal holds after at most d actions. An episode whose sampled state
-has no applicable action cannot change any more: it pays -1 for each remaining step.
+has no applicable action cannot change any more: it pays -1 for each remaining step. (Algorithm 1's
+line 4 sums r_0 .. r_d, d + 1 rewards, which is why the paper's Table 4 goes down to -4.999 for
+d = 4; here the d rewards of the episode's d actions are summed, so Q = -d means "never reached".)
 
 Q needs the states s_0 .. s_{d-1} only; the last action matters only for p_goal, so by default it is
 sampled only for the episodes of the best first actions (all of them with ``p_goal_all=True``).
