@@ -44,6 +44,10 @@ CASES = [
      "x(O):t+1 ~ val(Y) := x(O):t ~= X, kick(O):t ~= K, Y is X + K. "
      "x(O):t+1 ~ val(X) := x(O):t ~= X, \\+ kick(O):t ~= _. ahead:t := x(a):t ~= A, x(b):t ~= B, A > B.",
      "ahead:t", None, ("kick(a)", "kick(b)", "kick(a)")),
+    # state variables defined in some particles only (masks that the fully-defined plans skip)
+    ("x:0 ~ gaussian(0, 1). x:t+1 ~ val(X) := x:t ~= X. y:t+1 ~ val(1) := x:t ~= X, X > 0. "
+     "z:t+1 ~ gaussian(Y, 1) := y:t ~= Y. z:t+1 ~ val(Z) := z:t ~= Z, \\+ y:t ~= _.",
+     "z:t ~= Z, Z > 0.5", None, ("go", "go", "go")),
     # deterministic state facts carried by the transition
     ("flag:0 ~ bool(0.5). moved:t+1 := action(go). seen:t+1 := flag:t ~= true. "
      "flag:t+1 ~ val(F) := flag:t ~= F.", "moved:t, \\+ seen:t", None, ("go",)),

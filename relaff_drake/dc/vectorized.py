@@ -178,8 +178,10 @@ def _chunks(lo: int, hi: int):
 class Compiler:
     """Builds one plan. ctx: 'prior' | 'step' | 'eval'."""
 
-    def __init__(self, eng: "VectorEngine", ctx: str, action=None, time0: bool = False, ev_keys=frozenset()):
+    def __init__(self, eng: "VectorEngine", ctx: str, action=None, time0: bool = False, ev_keys=frozenset(),
+                 full_rows=frozenset()):
         self.eng, self.an, self.ctx = eng, eng.an, ctx
+        self.full_rows = full_rows  # state rows defined in every particle: their masks are None
         self.action, self.time0 = action, time0 or ctx == "prior"
         self.ev_keys = ev_keys
         self.ops: list = []
@@ -664,6 +666,16 @@ class Compiler:
         if row is None:
             return (False, None)
         kind, support = self.eng.state_kind[row], self.eng.state_support[row]
+        if row in self.full_rows:
+            if kind == "bool":
+                return (None, None)
+            v = self.reg(kind, support)
+            vi = v.i
+
+            def op(R, E):
+                R[vi] = E.value[row]
+            self.emit(op)
+            return (None, v)
         d, v = self.reg("bool"), self.reg(kind, support)
         di, vi = d.i, v.i
 
@@ -1069,11 +1081,15 @@ class VectorEngine:
         self._plans[key] = plan
         return plan
 
-    def _plan_step(self, k: int, evk):
-        key = ("step", k, evk)
-        if key in self._plans:
-            return self._plans[key]
-        cp = Compiler(self, "step", action=self.actions[k], ev_keys=evk)
+    def _plan_step(self, k: int, evk, full=frozenset()):
+        key = ("step", k, evk, full)
+        plan = self._plans.get(key)
+        # a plan reads the state rows that existed when it was compiled: recompile once rows were added
+        # (e.g. by this very plan: y:t+1 appears, and the next step's z:t+1 := y:t ~= Y needs its row)
+        if plan is not None and plan.version == self._version:
+            return plan
+        version = self._version
+        cp = Compiler(self, "step", action=self.actions[k], ev_keys=evk, full_rows=full)
         tables: dict = {}
         for key_, cs in sorted(self.an.trans.items()):
             for rc, s, m in cp.clause_branches(cs, None):
@@ -1090,22 +1106,23 @@ class VectorEngine:
             else:
                 d, v = cp.m_or([m for _c, _s, m in pieces]), None
             writes.append(cp.state_writes("c", g, d, v))
-        plan = Plan(cp.ops, cp.nreg, writes, logw=cp.logw)
+        plan = Plan(cp.ops, cp.nreg, writes, logw=cp.logw, version=version)
         self._plans[key] = plan
         return plan
 
-    def _plan_eval(self, what, body_key, build, time0, evk):
-        key = ("eval", what, body_key, time0, evk)
+    def _plan_eval(self, what, body_key, build, time0, evk, full=frozenset()):
+        key = ("eval", what, body_key, time0, evk, full)
         plan = self._plans.get(key)
         if plan is not None and plan.version == self._version:
             return plan
-        cp = Compiler(self, "eval", time0=time0, ev_keys=evk)
+        version = self._version
+        cp = Compiler(self, "eval", time0=time0, ev_keys=evk, full_rows=full)
         for layer, g in sorted(evk, key=str):  # evidence weights every particle, whatever the query reads
             d, _v = cp.variable(layer, g, "evidence")
             if d is False:
                 cp.logw.append(-np.inf)
         result = build(cp)
-        plan = Plan(cp.ops, cp.nreg, result=result, logw=cp.logw, version=self._version)
+        plan = Plan(cp.ops, cp.nreg, result=result, logw=cp.logw, version=version)
         self._plans[key] = plan
         return plan
 
@@ -1141,6 +1158,13 @@ class VectorEngine:
             if row is None:
                 out[:] = -np.inf
         return out
+
+    @staticmethod
+    def _full_rows(ps: ParticleSet) -> frozenset:
+        """Rows defined in every particle (usually all): plans compiled for them skip those masks."""
+        if ps.n == 0:
+            return frozenset()
+        return frozenset(np.flatnonzero(ps.defined.all(axis=1)).tolist())
 
     def _new_state(self, ps, pv, pd):
         """Arrays for the next state (all undefined), static random variables carried over."""
@@ -1197,7 +1221,7 @@ class VectorEngine:
         if not single and n and (acts == acts[0]).all():
             single = True
         if single:
-            plan = self._plan_step(int(acts[0]), evk)
+            plan = self._plan_step(int(acts[0]), evk, self._full_rows(ps))
             value, defined = self._new_state(ps, ps.value, ps.defined)
             logw = ps.log_weights.copy()
             for sl in _chunks(0, n):
@@ -1211,7 +1235,8 @@ class VectorEngine:
             order = np.argsort(acts.astype(np.int32), kind="stable")
             sorted_acts = acts[order]
             bounds = np.concatenate(([0], np.flatnonzero(np.diff(sorted_acts)) + 1, [n]))
-            plans = {int(sorted_acts[lo]): self._plan_step(int(sorted_acts[lo]), evk) for lo in bounds[:-1]}
+            full = self._full_rows(ps)
+            plans = {int(sorted_acts[lo]): self._plan_step(int(sorted_acts[lo]), evk, full) for lo in bounds[:-1]}
             pv, pd = ps.value[:, order], ps.defined[:, order]
             sv, sd = self._new_state(ps, pv, pd)
             slw = np.zeros(n)
@@ -1237,7 +1262,7 @@ class VectorEngine:
     def _eval(self, ps, what, text, build, rng, evidence):
         evd = {k: v for k, v in normalise_evidence(evidence).items()
                if k[0] == "c" and functor_key(k[1]) in self.an.same}
-        plan = self._plan_eval(what, text, build, ps.t == 0, frozenset(evd))
+        plan = self._plan_eval(what, text, build, ps.t == 0, frozenset(evd), self._full_rows(ps))
         evv, runs, lw = self._ev_values(evd), [], np.zeros(ps.n)
         for sl in _chunks(0, ps.n):
             m = sl.stop - sl.start
