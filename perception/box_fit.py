@@ -191,9 +191,9 @@ def _residuals(params, dims, eyes):
     return _OutlineResiduals(eyes, dims)(np.asarray(params, float)[None])[0]
 
 
-def _huber_cost(r):
+def _huber_cost(r, delta=HUBER_PX):
     a = np.abs(r)
-    return float(np.sum(np.where(a <= HUBER_PX, 0.5 * r * r, HUBER_PX * (a - 0.5 * HUBER_PX))))
+    return float(np.sum(np.where(a <= delta, 0.5 * r * r, delta * (a - 0.5 * delta))))
 
 
 def fit_box(eyes: list[EyeEvidence], dims_cm, x0: tuple[float, float, float], iterations: int = 15) -> BoxFit | None:
@@ -227,10 +227,13 @@ def fit_box(eyes: list[EyeEvidence], dims_cm, x0: tuple[float, float, float], it
     p = np.array(x0, float)
     lam = 1e-3
     r, J = evaluate(p)
-    cost = _huber_cost(r)
+    # The Huber scale starts wide (far from the answer most residuals are large, and down-weighting
+    # them all would only shorten the steps) and narrows to HUBER_PX as the fit closes in.
+    delta = max(HUBER_PX, 2.0 * float(np.median(np.abs(r))))
+    cost = _huber_cost(r, delta)
     tries = 0
     for _ in range(iterations + 6):
-        w = np.minimum(1.0, HUBER_PX / np.maximum(np.abs(r), 1e-12))
+        w = np.minimum(1.0, delta / np.maximum(np.abs(r), 1e-12))
         JtW = J.T * w
         H, g = JtW @ J, JtW @ r
         try:
@@ -238,9 +241,11 @@ def fit_box(eyes: list[EyeEvidence], dims_cm, x0: tuple[float, float, float], it
         except np.linalg.LinAlgError:
             break
         r_new, J_new = evaluate(p + step)
-        c_new = _huber_cost(r_new)
+        c_new = _huber_cost(r_new, delta)
         if c_new < cost:
-            p, r, J, cost, lam = p + step, r_new, J_new, c_new, max(lam / 5, 1e-6)
+            p, r, J, lam = p + step, r_new, J_new, max(lam / 5, 1e-6)
+            delta = max(HUBER_PX, min(delta, 2.0 * float(np.median(np.abs(r)))))
+            cost = _huber_cost(r, delta)
             tries += 1
             if tries >= iterations or np.all(np.abs(step) < [1e-2, 1e-2, 1e-1]):
                 break
@@ -248,6 +253,7 @@ def fit_box(eyes: list[EyeEvidence], dims_cm, x0: tuple[float, float, float], it
             lam *= 10
             if lam > 1e4:
                 break
+    cost = _huber_cost(r, HUBER_PX)
     rms = float(np.sqrt(np.median(r ** 2)) * 1.4826)
     try:
         cov = np.linalg.inv(J.T @ J) * max(rms, 0.3) ** 2
