@@ -243,3 +243,19 @@ def test_stereo_perception_in_the_station():
     for o in scene.objects:
         seen = next(s for s in objects if s.id == o.id)
         assert seen.shape == o.shape and math.hypot(seen.x - o.x, seen.y - o.y) < 0.5, o.id
+
+
+def test_perceive_cli_builds_the_station(tmp_path, capsys):
+    """Without --rig the command renders the station's own eyes (robot, table and all)."""
+    pytest.importorskip("diagrams.station")
+    from relaff_drake.cli import main
+
+    path = tmp_path / "scene.json"
+    path.write_text(json.dumps({"objects": FIVE["objects"][:2]}))
+    assert main(["perceive", str(path)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split()[:3] == ["id", "shape", "true"]
+    rows = {line.split()[0]: line.split() for line in lines[1:3]}
+    assert rows["a"][1:3] == ["sprism", "sprism"] and rows["b"][1:3] == ["bprism", "bprism"]
+    assert float(rows["a"][7]) < 0.3 and float(rows["b"][7]) < 0.3  # the error column, cm
+    assert lines[-1].startswith("perception ms:")
