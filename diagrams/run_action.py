@@ -147,7 +147,9 @@ def simulate_action(scene: Scene, action: Action, *, belief: ObjectBelief | None
         check_reachable(scene, action)
     scenario = replace(scenario, scene=scene) if scenario is not None else StationScenario(scene)
     t0 = time.perf_counter()
-    diagram, station, executor = build_action_diagram(scenario, meshcat)
+    skills = motor_skills()
+    skills.ik.rng = np.random.default_rng(scenario.seed)  # IK restarts: the same run for the same seed
+    diagram, station, executor = build_action_diagram(scenario, meshcat, skills)
     plant = station.GetSubsystemByName("plant")
     simulator = Simulator(diagram)
     root = simulator.get_mutable_context()

@@ -150,3 +150,29 @@ def test_cli_act_refuses_an_unknown_object(tmp_path, capsys):
     path = _write(tmp_path, {"objects": [{"id": "o1", "model": "sprism_a", "x": 0, "y": 40}]})
     assert main(["act", path, "--action", "tap(o9,right,10)"]) == 2
     assert "'o9'" in capsys.readouterr().err
+
+
+def test_same_seed_same_outcome():
+    sc = scene(("o1", "sprism_a", -15, 35), ("o2", "sprism_b", -11, 35))
+    a = simulate_action(sc, parse_action("tap(o1,right,10)"))
+    simulate_action(scene(("o1", "bprism_a", 20, 40)), parse_action("tap(o1,left,20)"))  # other work between
+    b = simulate_action(sc, parse_action("tap(o1,right,10)"))
+    assert a.after == b.after
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("model, x, y, text, dx, dy", [
+    ("sprism_a", -15, 35, "tap(o1,right,20)", (13, 24), (-2, 2)),
+    ("bprism_a", 20, 40, "tap(o1,left,20)", (-24, -13), (-2, 2)),
+    ("sprism_b", 10, 30, "push(o1,left,25)", (-3, 3), (19, 30)),
+    ("bprism_b", -20, 45, "tap(o1,right,10)", (5, 14), (-2, 2)),
+    ("lbar", 0, 30, "push(o1,both,25)", (-2, 2), (19, 30)),
+    ("lbar", -10, 45, "tap(o1,right,10)", (5, 14), (-2, 2)),
+    ("sprism_a", -30, 30, "push(o1,right,15)", (-3, 3), (10, 20)),
+    ("sprism_b", 5, 50, "tap(o1,left,10)", (-14, -4), (-2, 2)),
+])
+def test_paper_actions_across_the_workspace(model, x, y, text, dx, dy):
+    out = act(scene(("o1", model, x, y)), text)
+    ddx, ddy = out.displacement("o1")
+    assert dx[0] <= ddx <= dx[1] and dy[0] <= ddy <= dy[1]
+    assert out.status.stopped_by_force is None and not out.status.notes
