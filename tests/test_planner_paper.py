@@ -120,3 +120,18 @@ def test_planning_step_reuses_compiled_plans(paper_domain):
     plan(paper_domain, episodes=50, rng=2)
     assert len(paper_domain.engine._plans) == n
     assert np.isfinite(list(plan(paper_domain, episodes=50, rng=3).q.values())).all()
+
+
+def test_cli_goal_file_and_goal_already_holding(tmp_path, capsys):
+    f = tmp_path / "paper.json"
+    f.write_text(json.dumps(PAPER))
+    g = tmp_path / "o1_shelf.dc"
+    g.write_text("% o1 in the shelf, to the left of o2\ngoal:t := inshelf(o1):t, left(o1, o2):t.\n")
+    assert main(["plan", str(f), "--goal-file", str(g), "--model", MODEL, "--episodes", "100", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["best"] is not None and all("(o1," in a for a in out["q"])
+    near = tmp_path / "near.json"
+    near.write_text(json.dumps({"objects": [{"id": "o1", "model": "sprism_a", "x": 0, "y": 30},
+                                            {"id": "o2", "model": "sprism_a", "x": 5, "y": 30}]}))
+    assert main(["plan", str(near), "--goal", "1", "--model", MODEL, "--episodes", "10"]) == 0
+    assert "the goal already holds in this scene" in capsys.readouterr().out
