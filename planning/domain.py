@@ -82,31 +82,41 @@ class ActionSpaces:
         self.nx = len(gx) + 2  # a False border: centres off the grid clip onto it
         self.ny = len(gy) + 2
         self.tables = {}
-        self._last = None
         for arm, kind in (("left", "tap"), ("right", "tap"), ("left", "push"), ("right", "push"), ("both", "push")):
             padded = np.zeros((self.ny, self.nx), bool)
             padded[1:-1, 1:-1] = reachable(arm, kind, X, Y, maps=maps)
             self.tables[(arm, kind)] = padded.ravel()
 
     def __call__(self, arm, kind, x, y):
+        """Whether objects centred at (x, y) cm are in ``arm``'s action space for ``kind``."""
         table = self.tables.get((arm, kind))
         if table is None:
             return np.zeros(np.shape(x), bool)  # e.g. a two-arm tap: no such action space
         return table[self.cells(x, y)]
 
     def cells(self, x, y) -> np.ndarray:
-        """Flat table indices of the grid points nearest to (x, y). The applicability clauses ask
-        about one object's coordinates five times in a row (two arms, two kinds, both arms): the
-        last answer is kept for the same two arrays (the engine never changes a register in place)."""
-        last = self._last
-        if last is not None and last[0] is x and last[1] is y:
-            return last[2]
+        """Flat table indices of the grid points nearest to (x, y)."""
         # nearest grid point, shifted by the border; + 1.5 then truncation rounds half up
         ix = np.clip((np.asarray(x, float) - self.x0) * (1.0 / self.step) + 1.5, 0, self.nx - 1).astype(np.intp)
         iy = np.clip((np.asarray(y, float) - self.y0) * (1.0 / self.step) + 1.5, 0, self.ny - 1).astype(np.intp)
-        flat = iy * self.nx + ix
-        self._last = (x, y, flat)
-        return flat
+        return iy * self.nx + ix
+
+    def builtin(self):
+        """``reachable/4`` for the engine. The applicability clauses ask about one object's
+        coordinates five times in a row (two arms, two kinds, both arms), so the grid cells of the
+        last (x, y) arrays are kept and reused while the same two array objects come back. That is
+        safe for the engine, which never changes a register in place; a caller that reuses a
+        buffer should call the ActionSpaces itself."""
+        last: list = [None, None, None]
+
+        def reachable(arm, kind, x, y):
+            table = self.tables.get((arm, kind))
+            if table is None:
+                return np.zeros(np.shape(x), bool)
+            if not (last[0] is x and last[1] is y):
+                last[:] = [x, y, self.cells(x, y)]
+            return table[last[2]]
+        return reachable
 
 
 _SPACES: ActionSpaces | None = None
@@ -123,7 +133,7 @@ def action_spaces() -> ActionSpaces:
 def planning_registry(reachable=None) -> PredicateRegistry:
     """The default built-ins plus ``reachable/4`` (default: the shipped IK maps)."""
     reg = REGISTRY.copy()
-    reg.register("reachable", 4, reachable or action_spaces(),
+    reg.register("reachable", 4, reachable or action_spaces().builtin(),
                  "reachable(Arm, Kind, X, Y): an object at table (X, Y) cm is in Arm's action space for Kind")
     return reg
 

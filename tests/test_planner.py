@@ -203,3 +203,9 @@ def test_action_spaces_lookup_agrees_with_the_ik_reachability():
         assert (spaces(arm, kind, x, y) == reachable(arm, kind, x, y)).mean() > 0.97, (arm, kind)
     assert not spaces("left", "tap", np.array([400.0]), np.array([-90.0]))[0]  # off the grid: unreachable
     assert not spaces("both", "tap", 0.0, 30.0).any()  # no two-arm tap
+    # the engine's built-in reuses cells only for the very same arrays
+    builtin = spaces.builtin()
+    x2, y2 = x[::-1].copy(), y[::-1].copy()
+    for xs, ys in ((x, y), (x, y), (x2, y2), (x, y)):
+        for arm, kind in spaces.tables:
+            assert (builtin(arm, kind, xs, ys) == spaces(arm, kind, xs, ys)).all()
