@@ -6,9 +6,10 @@ A goal is a DC file that defines ``goal:t`` (it may include ``relations.dc`` for
     relaff plan scene.json --goal-file mine.dc       # e.g.  goal:t := inshelf(o1):t, left(o1, o2):t.
 
 Before planning, a goal is checked against the scene: it must define ``goal:t``, and every shape it
-names (``shape(X, sprism)``) must be the shape of some object in the scene; otherwise the goal could
-never mean what its author wrote (goal 2 on a scene without a bprism would hold vacuously). Unknown
-predicates are refused when the assembled program is analysed (planning/domain.py).
+names (``shape(X, sprism)``) must be the shape of some object in the scene, and every object it names
+(``inshelf(o1):t``, ``coordX(o2):t``) must be in the scene; otherwise the goal could never mean what
+its author wrote (goal 2 on a scene without a bprism would hold vacuously, a goal on o7 would never
+hold). Unknown predicates are refused when the assembled program is analysed (planning/domain.py).
 """
 
 from __future__ import annotations
@@ -77,11 +78,30 @@ def named_shapes(goal: Goal) -> list[tuple[str, str]]:
     return out
 
 
+# Predicates whose arguments are objects (shape/2: its first), for the check of named objects.
+OBJECT_ARGS = {"near": 2, "left": 2, "inshelf": 1, "object": 1, "shape": 1, "coordX": 1, "coordY": 1,
+               "distX": 2, "distY": 2, "displX": 1, "displY": 1}
+
+
+def named_objects(goal: Goal) -> list[tuple[str, str]]:
+    """(object id, file:line) of every constant in an object position of the goal's literals."""
+    out = []
+    for c in goal.program.clauses:
+        for body in c.body:
+            for _kind, term, _time, _neg in walk(body):
+                if isinstance(term, Struct) and term.functor in OBJECT_ARGS:
+                    for a in term.args[:OBJECT_ARGS[term.functor]]:
+                        if isinstance(a, Atom):
+                            out.append((a.name, c.where))
+    return out
+
+
 def check_goal(goal: Goal, scene: Scene) -> None:
-    """Refuse a goal that names a shape no object of ``scene`` has (or no catalogue model has).
+    """Refuse a goal that names a shape no object of ``scene`` has (or no catalogue model has), or
+    an object that is not in ``scene``.
 
     Raises:
-        UserError: naming the goal's file and line, the shape, and the scene's shapes.
+        UserError: naming the goal's file and line, the shape or object, and what the scene has.
     """
     have = sorted({o.shape for o in scene.objects})
     for shape, where in named_shapes(goal):
@@ -92,3 +112,7 @@ def check_goal(goal: Goal, scene: Scene) -> None:
             raise UserError(f"{where}: {goal.name} names the shape {shape!r}, but no object in the scene is a "
                             f"{shape} (the scene has {', '.join(have) or 'no objects'}); the goal would not "
                             "mean what it says")
+    for oid, where in named_objects(goal):
+        if oid not in scene.ids:
+            raise UserError(f"{where}: {goal.name} names the object {oid!r}, which is not in the scene "
+                            f"(objects: {', '.join(scene.ids)})")

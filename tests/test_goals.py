@@ -67,6 +67,13 @@ def test_goal_with_an_unknown_predicate_is_refused(tmp_path):
         build_domain(MIXED, load_goal(goal_file=f), MODEL, reachable=everywhere)
 
 
+def test_goal_naming_an_object_not_in_the_scene_is_refused(tmp_path):
+    f = tmp_path / "o7.dc"
+    f.write_text("goal:t := inshelf(o1):t,\n    left(o7, o2):t.\n")
+    with pytest.raises(UserError, match=r"o7.dc:1: .* names the object 'o7', which is not in the scene \(objects: o1, o2\)"):
+        build_domain(MIXED, load_goal(goal_file=f), MODEL, reachable=everywhere)
+
+
 def test_goal_file_without_goal_clause_is_refused(tmp_path):
     f = tmp_path / "nogoal.dc"
     f.write_text("target:t := inshelf(o1):t.\n")
