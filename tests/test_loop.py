@@ -42,6 +42,25 @@ def test_closed_loop_reaches_goal_1_on_two_objects():
     assert all(r.perception_ok_steps)  # truth perception is within 2 cm by construction
 
 
+def test_the_diagram_is_wired_with_named_systems():
+    from diagrams.closed_loop import build_closed_loop
+
+    loop = build_closed_loop(PAPER, load_goal(1), LoopOptions(perception="stereo", model=MODEL,
+                                                              missed_detection=0.1))
+    names = {s.get_name() for s in loop.diagram.GetSystems()}
+    assert {"station", "stereo_perception", "perception_faults", "affordance_state_estimator",
+            "affordance_planner", "action_executor"} <= names
+    # The estimator and the planner are fed only by perception and the executor: never the plant.
+    for system in (loop.estimator, loop.planner):
+        for i in range(system.num_input_ports()):
+            port = system.get_input_port(i)
+            sources = [src.get_name() for (dst, dst_port), (src, _) in loop.diagram.connection_map().items()
+                       if dst.get_name() == system.get_name() and dst_port == port.get_index()]
+            assert len(sources) == 1, (port.get_name(), sources)
+            assert sources[0] in ("perception_faults", "action_executor", "affordance_planner",
+                                  "affordance_state_estimator"), (port.get_name(), sources)
+
+
 def test_no_applicable_action_ends_cleanly(tmp_path, capsys):
     # Far corners of the table: outside every arm's action space (planning/reachability.py).
     scene = parse_scene({"objects": [{"id": "o1", "model": "sprism_a", "x": -46, "y": 70},
