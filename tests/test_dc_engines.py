@@ -226,3 +226,18 @@ def test_parameters_are_checked_only_where_the_clause_applies():
                           "x ~ gaussian(0, V) := c ~= true, v ~= V.")
     for eng, n in ((VectorEngine(p), 20_000), (ReferenceEngine(p), 400)):
         assert abs(probability(eng, "x ~= _", n=n, seed=0) - 0.5) < 0.08
+
+
+from dc_random_programs import random_cases  # noqa: E402
+
+RANDOM = random_cases(seed=7, n=12)
+
+
+@pytest.mark.parametrize("text,query,evidence,actions", RANDOM, ids=[f"random{i}" for i in range(len(RANDOM))])
+def test_engines_agree_on_random_programs(text, query, evidence, actions):
+    # generated programs: mixed distributions, exclusive clauses, negation, evidence, DDC frame rules
+    p = Program.from_text(text)
+    pv, nv = estimate(VectorEngine(p), query, evidence, n=40_000, seed=3, actions=actions)
+    pr, nr = estimate(ReferenceEngine(p), query, evidence, n=600, seed=4, actions=actions)
+    sd = np.sqrt(max(pv * (1 - pv), 0.01) * (1 / nv + 1 / nr))
+    assert abs(pv - pr) < 4.5 * sd, (pv, pr, text, query)
