@@ -44,7 +44,9 @@ class PlanResult:
         q: first action -> Q estimate (in the domain's action order).
         best: the argmax; among equal Q the one with the higher p_goal, then the first in action order;
             None without applicable actions.
-        p_goal: P(goal holds within the horizon | best first action); None without applicable actions.
+        p_goal: P(goal holds within the horizon | best first action, then the uniform default policy);
+            None without applicable actions. The closed loop replans after every action, so it
+            usually does better than this.
         p_goal_by_action: the same for the best first actions (tied on Q), or for every first
             action when planned with ``p_goal_all``.
         q_stderr: the standard error of each Q estimate.
