@@ -123,5 +123,8 @@ class AffordanceStateEstimator(LeafSystem):
         if action is None:
             belief = replace(belief, notes=belief.notes + (f"{command.action} was not executed: "
                                                            f"{'; '.join(status.notes) or 'unreachable'}",))
+        elif status.stopped_by_force:
+            belief = replace(belief, notes=belief.notes + (f"{command.action}: the hand's force trigger stopped the "
+                                                           f"{status.stopped_by_force}",))
         return _State(belief, rng, None, st.snapshots + 1)
 

@@ -61,6 +61,8 @@ class ObjectEstimate:
                 "seen": self.seen,
                 "seen_x": round(self.last_observation.x, 2) if self.seen else None,
                 "seen_y": round(self.last_observation.y, 2) if self.seen else None,
+                "seen_sigma": round(self.last_observation.sigma_cm, 2) if self.seen else None,
+                "seen_flags": list(self.last_observation.flags) if self.seen else [],
                 "effect_pvalue": None if self.effect_pvalue is None else round(self.effect_pvalue, 4)}
 
 

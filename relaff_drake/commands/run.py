@@ -53,11 +53,15 @@ def format_step(step: dict) -> str:
         effect = {True: "an effect the model predicts", False: "an effect the model did NOT predict",
                   None: "-"}[b["effect_predicted"]]
         head += f" (after {b['action']}: {effect})"
-    lines = [head, f"  {'object':<8} {'seen at x':>9} {'y':>7}   {'believed x':>10} {'y':>7} {'sd':>5}"]
+    lines = [head, f"  {'object':<8} {'seen at x':>9} {'y':>7} {'sigma':>5}   {'believed x':>10} {'y':>7} {'sd':>5}"]
     for o in b["objects"]:
         sd = max(o["std_x"], o["std_y"])
-        seen = f"{o['seen_x']:9.2f} {o['seen_y']:7.2f}" if o["seen"] else f"{'not seen':>17}"
-        lines.append(f"  {o['id']:<8} {seen}   {o['x']:10.2f} {o['y']:7.2f} {sd:5.2f}")
+        if o["seen"]:
+            seen = f"{o['seen_x']:9.2f} {o['seen_y']:7.2f} {o['seen_sigma']:5.2f}"
+        else:
+            seen = f"{'not seen':>23}"
+        flags = f"   ({', '.join(o['seen_flags'])})" if o.get("seen_flags") else ""
+        lines.append(f"  {o['id']:<8} {seen}   {o['x']:10.2f} {o['y']:7.2f} {sd:5.2f}{flags}")
     for note in b["notes"]:
         lines.append(f"  note: {note}")
     lines.append(f"  goal holds in {100 * step['goal_belief']:.0f}% of the belief")
