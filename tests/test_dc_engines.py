@@ -241,3 +241,18 @@ def test_engines_agree_on_random_programs(text, query, evidence, actions):
     pr, nr = estimate(ReferenceEngine(p), query, evidence, n=600, seed=4, actions=actions)
     sd = np.sqrt(max(pv * (1 - pv), 0.01) * (1 / nv + 1 / nr))
     assert abs(pv - pr) < 4.5 * sd, (pv, pr, text, query)
+
+
+def test_recursion_static_runs_on_both_and_random_recursion_only_on_the_reference():
+    # a recursive predicate over static facts is answered once by the prover (both engines)
+    static = Program.from_text("e(a, b). e(b, c). e(c, d). path(X, Y) := e(X, Y). path(X, Y) := e(X, Z), path(Z, Y). "
+                               "w ~ gaussian(0, 1) := path(a, d).")
+    for eng in (VectorEngine(static), ReferenceEngine(static)):
+        assert probability(eng, "w ~= _, \\+ path(d, a)", n=50, seed=0) == 1.0
+    # recursion through random values: the vectorised engine refuses, naming the predicate
+    rnd = Program.from_text("n(1). n(2). n(3). v(N) ~ bool(0.5) := n(N). "
+                            "up(N) := v(N) ~= true. up(N) := n(N), M is N + 1, n(M), up(M).")
+    with pytest.raises(VectorizeError, match="up/1 is recursive"):
+        probability(VectorEngine(rnd), "up(1)", n=10, seed=0)
+    # P(up(1)) = 1 - P(all false) = 7/8
+    assert abs(probability(ReferenceEngine(rnd), "up(1)", n=800, seed=0) - 0.875) < 0.05
