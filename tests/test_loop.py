@@ -134,3 +134,13 @@ def test_motor_criterion_judges_true_effects_against_exploration():
     assert not _motor_ok(PAPER, before, {"belief": B(None), "truth": before["truth"]}, env)  # not executed
     # Without exploration data: the estimator's verdict.
     assert _motor_ok(PAPER, before, short, None) and not _motor_ok(PAPER, before, {**short, "belief": B("x", False)}, None)
+
+
+@pytest.mark.slow
+def test_demo_command(tmp_path, capsys):
+    replay = tmp_path / "demo.html"
+    assert main(["demo", "--model", MODEL, "--record", str(replay)]) == 0
+    out = capsys.readouterr().out
+    assert "watch it live: http://" in out and f"replay saved to {replay}" in out
+    assert "goal REACHED" in out
+    assert replay.stat().st_size > 500_000
