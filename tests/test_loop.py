@@ -144,3 +144,16 @@ def test_demo_command(tmp_path, capsys):
     assert "watch it live: http://" in out and f"replay saved to {replay}" in out
     assert "goal REACHED" in out
     assert replay.stat().st_size > 500_000
+
+
+def test_a_users_goal_file_is_planned_for_and_judged_on_the_truth(tmp_path):
+    from diagrams.closed_loop import true_goal_holds
+
+    goal_file = tmp_path / "o1_in_shelf.dc"
+    goal_file.write_text(":- include('%s').\ngoal:t := inshelf(o1):t.\n"
+                         % (Path(__file__).parents[1] / "planning" / "goals" / "relations.dc"))
+    goal = load_goal(goal_file=goal_file)
+    assert not true_goal_holds(goal, PAPER, {"o1": (10, 35, 0), "o2": (12, 55, 0)})
+    assert true_goal_holds(goal, PAPER, {"o1": (10, 45, 0), "o2": (12, 55, 0)})
+    r = run_loop(PAPER, goal, LoopOptions(perception="truth", model=MODEL, episodes=200))
+    assert r.success and r.reason == "goal" and r.final["o1"][1] > 40
