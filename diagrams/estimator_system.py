@@ -90,6 +90,7 @@ class AffordanceStateEstimator(LeafSystem):
             state.get_mutable_abstract_state(self._state).set_value(new)
 
     def step(self, st: _State, context) -> _State:
+        """The next state: the first belief, a belief with the finished command folded in, or ``st``."""
         t = context.get_time()
         if st.belief is None:
             observations = self._observed.Eval(context)
@@ -101,7 +102,7 @@ class AffordanceStateEstimator(LeafSystem):
                 raise UserError(f"the first {st.snapshots + 1} perception snapshots did not see {', '.join(unseen)}: "
                                 "the state estimator needs a first sighting of every object to start its belief")
             scene = WorldModel.believed_scene(observations, self.colours)
-            domain, pf = self.world.get(scene)
+            _domain, pf = self.world.get(scene)
             rng = copy.deepcopy(st.rng)
             return _State(pf.initialize(observations, rng), rng, None, st.snapshots + 1)
         status: ExecutionStatus = self._status.Eval(context)
