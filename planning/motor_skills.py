@@ -28,13 +28,14 @@ from relaff_drake.scene import footprint_corners
 # the landmark point the pre-action pose puts it (the paper's "pre-action position next to the object").
 CONTACT_HEIGHT_M = 0.05
 PRE_ACTION_GAP_CM = 2.0
-# The hand comes down onto the pre-action pose from this far above and behind it, and retreats so.
+# The hand comes down onto the pre-action pose from up to this far above and behind it; after the
+# stroke it releases (backs off) and lifts before going home.
 APPROACH_LIFT_M = 0.14
-# Joint-space moves between home and the table pass the hands this high over the table (m).
-TRANSIT_HEIGHT_M = 0.26
 APPROACH_BACK_M = 0.03
 RELEASE_BACK_M = 0.02
 RETREAT_LIFT_M = 0.10
+# Joint-space moves between home and the table pass the hands this high over the table (m).
+TRANSIT_HEIGHT_M = 0.26
 # Two-arm push: hand centres spaced by the object's width less one hand, at least this (cm).
 TWO_ARM_MIN_SPACING_CM = 7.5
 HAND_WIDTH_CM = R.HAND_WIDTH_M * 100
@@ -51,17 +52,19 @@ KNOT_SPACING_M = 0.02
 # Consecutive knots of a Cartesian line may differ by at most this in any joint (no branch jumps).
 MAX_KNOT_JUMP_RAD = 0.5
 # IK tolerances: contact point within 2 mm; the face normal within 30 degrees of the stroke
-# direction (tilted up or down) but turned at most 8 degrees sideways (a sideways turn strikes the
+# direction (tilted up or down) but turned at most 5 degrees sideways (a sideways turn strikes the
 # box with a corner and spins it); fingers within 10-12 degrees of level or of straight down, so
 # that the paddle's lower edge meets a box face along a level line (a sloping edge strikes with one
-# corner). The two finger modes are tried in this order.
+# corner).
 POSITION_TOL_M = 0.002
 NORMAL_CONE_DEG = 30.0
 NORMAL_SIDEWAYS_DEG = 5.0
-# finger axis from straight down (deg); "down" first: a hanging paddle covers 2 x 6 cm of table,
-# a level one 2 x 14 cm, so it is less likely to land on a neighbour.
+# The finger axis's angle from straight down (deg) in each mode, tried in this order: "down" first,
+# as a hanging paddle covers 2 x 6 cm of table and a level one 2 x 14 cm (less likely to land on a
+# neighbour).
 FINGER_MODES = {"down": (0.0, 12.0), "level": (80.0, 100.0)}
 IK_RESTARTS = 6
+# Every paddle corner stays this far above the table top.
 TABLE_CLEARANCE_M = 0.008
 PADDLE_CORNERS_H = [np.array([sx * R.HAND_THICKNESS_M / 2, sy * R.HAND_WIDTH_M / 2, z])
                     for sx in (-1, 1) for sy in (-1, 1) for z in (0.0, -R.HAND_M)]
