@@ -38,9 +38,10 @@ MODELS_BY_SHAPE = {s: tuple(m for m, o in CATALOGUE.items() if o.shape == s) for
 # the data: the row records that the action was not in the action space.
 MAIN_X_CM = (-30.0, 12.0)
 MAIN_Y_CM = (22.0, 48.0)
-# Share of episodes whose secondary is placed near the main object's interaction zone, so that about
-# half of the actions move it; the others anywhere within SECONDARY_RANGE_CM of the main object.
-NEAR_SHARE = 0.65
+# Share of episodes whose secondary is placed near the main object's interaction zone; the others
+# anywhere within SECONDARY_RANGE_CM of the main object. With 0.65 and a wider zone only 3 of 17
+# executed tap(10)s moved the secondary in 150 actions: too few to learn its clause from.
+NEAR_SHARE = 0.8
 SECONDARY_RANGE_CM = 25.0
 
 
@@ -86,7 +87,7 @@ def _place(rng: np.random.Generator, kind: str, distance: float, main_model: str
         if rng.random() < NEAR_SHARE:
             # In the normalised coordinates of learning/geometry.py: from touching to a little past
             # the end of the stroke, and a little wider than the faces' overlap.
-            u, v = rng.uniform(-1.0, distance + 4.0), rng.uniform(-1.4, 1.4)
+            u, v = rng.uniform(-0.5, distance + 1.0), rng.uniform(-1.3, 1.3)
             (ou, su), (ov, sv) = frame_for(kind, ms, ss).axis_maps()
             a, b = ou + su * u, ov + sv * v
             dx, dy = (a, b) if kind == "tap" else (b, a)
