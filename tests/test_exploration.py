@@ -20,7 +20,7 @@ def test_episodes_are_seeded_per_episode_and_cover_every_shape_pair():
 def test_kinematic_outcome_moves_the_secondary_only_when_in_reach():
     rows = [ex.outcome_row(e, ex.kinematic_episode(e)) for e in (ex.plan_episode(1, i) for i in range(200))]
     moved = np.array([abs(r.displX_sec_true) + abs(r.displY_sec_true) > 0 for r in rows])
-    assert 0.25 < moved.mean() < 0.7  # the placement aims at about half interacting
+    assert 0.3 < moved.mean() < 0.85  # most placements aim at the contact zone, the rest anywhere
     for r in rows:
         stroke = (r.displX_main_true, r.displY_main_true)
         assert stroke == pytest.approx((r.param, 0.0) if r.action == "tap" else (0.0, r.param))
