@@ -20,6 +20,7 @@ poses for the ``truth`` ablation), and only this module's harness reads ground t
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 from dataclasses import dataclass, field
@@ -426,6 +427,13 @@ def _motor_ok(scene: Scene, before: dict, after: dict, envelope) -> bool:
     b, a = before["truth"], after["truth"]
     disp = {oid: (a[oid][0] - b[oid][0], a[oid][1] - b[oid][1]) for oid in scene.ids}
     turn = (a[action.obj][2] - b[action.obj][2] + 180.0) % 360.0 - 180.0
+    if action.arm == "left" and (action.kind, "left", float(action.distance_cm), scene.object(action.obj).shape) \
+            not in envelope.main:
+        # Exploration uses the right arm (and both); the robot is mirror-symmetric, so a left-arm
+        # effect was "seen" when its mirror image through x = 0 was seen for the right arm.
+        action = dataclasses.replace(action, arm="right")
+        disp = {oid: (-dx, dy) for oid, (dx, dy) in disp.items()}
+        turn = -turn
     others = [(scene.object(oid).shape, disp[oid]) for oid in scene.ids if oid != action.obj]
     return envelope.effect_observed(action, scene.object(action.obj).shape, disp[action.obj], others, turn)
 

@@ -132,6 +132,12 @@ def test_motor_criterion_judges_true_effects_against_exploration():
     hit = {"belief": B("push(o1,left,15)"), "truth": {"o1": (10.2, 48.5, 3), "o2": (12, 60, 0)}}
     assert not _motor_ok(PAPER, before, hit, env)  # a secondary effect exploration never saw
     assert not _motor_ok(PAPER, before, {"belief": B(None), "truth": before["truth"]}, env)  # not executed
+    # A left-arm action is judged by the mirror image of what the right arm did in exploration.
+    env.main[("tap", "right", 10.0, "sprism")] = (np.array([9.0, -1.0]), np.array([11.0, 1.0]))
+    tapped = {"belief": B("tap(o1,left,10)"), "truth": {"o1": (0.0, 35, -5), "o2": (12, 55, 0)}}
+    assert _motor_ok(PAPER, before, tapped, env)
+    wrong_way = {"belief": B("tap(o1,left,10)"), "truth": {"o1": (20.0, 35, -5), "o2": (12, 55, 0)}}
+    assert not _motor_ok(PAPER, before, wrong_way, env)
     # Without exploration data: the estimator's verdict.
     assert _motor_ok(PAPER, before, short, None) and not _motor_ok(PAPER, before, {**short, "belief": B("x", False)}, None)
 
