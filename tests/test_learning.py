@@ -8,7 +8,7 @@ import pytest
 from relaff_drake.cli import main
 from relaff_drake.learning.dcwriter import TRANSITION_DC, num, transition_include, write_program
 from relaff_drake.learning.lcg import fit_gaussian, fit_linear_gaussian, required_samples
-from relaff_drake.learning.model import MIRROR, OWN, POOL_ALL, POOL_SEC, PRIOR, learn
+from relaff_drake.learning.model import MIRROR, OWN, POOL_ALL, POOL_SEC, PRIOR, PRIOR_SEC, learn
 from relaff_drake.learning.schema import write_rows
 from relaff_drake.learning.synthetic import EQUATION_1, PUSH15, TAP10, synthetic_rows
 
@@ -125,8 +125,14 @@ def test_no_interaction_data_falls_back_to_the_geometric_prior():
     model = learn(rows, truth=True)
     pm = model.actions[("tap", 10.0, "right")].pairs[("sprism", "sprism")]
     assert pm.region.source == PRIOR
-    assert pm.region.dx == pytest.approx((4.0, 14.0))  # the paper's hand-written bounds
-    assert pm.displX is None and "too few samples" in pm.note
+    travel = model.actions[("tap", 10.0, "right")].main["sprism"][0].dist.intercept
+    # The paper's hand-written bounds (4, 14), with the main object's travel for the stroke.
+    assert travel == pytest.approx(10.3, abs=0.5)
+    assert pm.region.dx == pytest.approx((4.0, 4.0 + travel)) and pm.region.dy == (-8.5, 8.5)
+    # ... and a secondary in the way is carried to the end of that travel.
+    assert pm.displX.source == PRIOR_SEC
+    assert pm.displX.dist.mean(np.array([[6.0, 1.0]]))[0] == pytest.approx(travel - 2.0)
+    assert pm.displY.dist.mean(np.array([[6.0, 1.0]]))[0] == 0.0
 
 
 def test_written_program_has_the_dialect_and_a_comment_per_clause(tmp_path):

@@ -13,7 +13,8 @@ import math
 from pathlib import Path
 
 import models.affordances
-from relaff_drake.learning.model import MIRROR, OWN, ActionModel, AffordanceModel, EffectFit, PairModel
+from relaff_drake.learning.model import (MIRROR, OWN, PRIOR_CONTACT_VARIANCE, PRIOR_SEC, ActionModel,
+                                        AffordanceModel, EffectFit, PairModel)
 
 TRANSITION_DC = Path(models.affordances.__file__).resolve().parent / "transition.dc"
 
@@ -41,6 +42,8 @@ def _fit_comment(fit: EffectFit, what: str) -> str:
     sd = math.sqrt(d.variance)
     written = f"written variance {num(fit.variance)} (predictive: x(1+p/n)"
     written += f", shrunk towards the action's pooled {num(fit.prior_variance)})" if fit.prior_variance is not None else ")"
+    if fit.source == PRIOR_SEC:
+        return f"% {what}: {PRIOR_SEC}; variance {num(fit.variance)}: the main object's plus {num(PRIOR_CONTACT_VARIANCE)}"
     if fit.source == MIRROR:
         return f"% {what}: {MIRROR} (fitted there on n={d.n}, ML sd {sd:.2f} cm; {written})"
     pooled = "" if fit.source == OWN else f"; {fit.source} (this configuration alone: n={fit.n_own})"

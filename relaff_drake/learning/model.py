@@ -39,6 +39,9 @@ POOL_SEC = "pooled over secondary shapes"
 POOL_ALL = "pooled over all shape pairs of the action"
 POOL_MAIN_ALL = "pooled over all main shapes of the action"
 PRIOR = "prior: contact geometry (too few samples to learn)"
+PRIOR_SEC = "prior: carried to the end of the main object's travel (too few interacting samples)"
+# The prior clause's variance: the main object's along the stroke plus this much for the contact.
+PRIOR_CONTACT_VARIANCE = 1.0
 MIRROR = "mirror of the right arm"
 
 ActionKey = tuple[str, float, str]  # (kind, param, arm)
@@ -145,19 +148,21 @@ def _uv(kind: str, samples: list[_Sample]) -> tuple[np.ndarray, np.ndarray]:
     return u, v
 
 
-def _learn_region(kind: str, param: float, main: str, sec: str, levels) -> RegionFit:
+def _learn_region(kind: str, travel: float, main: str, sec: str, levels) -> RegionFit:
+    """approx_ok for one pair; ``travel``: how far the main object moves along the stroke (its
+    fitted mean, else the action distance), the prior's extent along the stroke."""
     frame = frame_for(kind, main, sec)
     (ou, su), (ov, sv) = frame.axis_maps()
     box, source, used = None, PRIOR, []
     for source, pool in levels:
         u, v = _uv(kind, pool)
         moved = np.array([s.moved for s in pool], bool)
-        box = rg.learn_box(u, v, moved, rg.prior_box(param))
+        box = rg.learn_box(u, v, moved, rg.prior_box(travel))
         if box is not None:
             used = pool
             break
     if box is None:
-        box, source = rg.prior_box(param), PRIOR
+        box, source = rg.prior_box(travel), PRIOR
     u_raw = sorted((ou + su * box.u_lo, ou + su * box.u_hi))
     v_raw = sorted((ov + sv * box.v_lo, ov + sv * box.v_hi))
     dx, dy = (u_raw, v_raw) if kind == "tap" else (v_raw, u_raw)
@@ -166,6 +171,23 @@ def _learn_region(kind: str, param: float, main: str, sec: str, levels) -> Regio
         acc = rg.accuracy(box, u, v, np.array([s.moved for s in used]))
         return RegionFit(tuple(dx), tuple(dy), source, len(used), sum(s.moved for s in used), acc)
     return RegionFit(tuple(dx), tuple(dy), PRIOR, 0, 0, float("nan"))
+
+
+def _prior_secondary(kind: str, main: str, sec: str, axis: int, main_fit: EffectFit | None) -> EffectFit | None:
+    """No data to fit: a secondary in the way is carried to the end of the main object's travel.
+    Along the stroke its mean is the main's displacement minus the gap between the faces (u), which
+    is linear in (distX, distY) for the pair; across the stroke 0. Variance: the main's along the
+    stroke plus PRIOR_CONTACT_VARIANCE."""
+    along = 0 if kind == "tap" else 1
+    if main_fit is None:
+        return None
+    frame = frame_for(kind, main, sec)
+    if axis == along:
+        c0, cx, cy = frame.linear_to_raw(main_fit.dist.intercept, -1.0, 0.0)
+    else:
+        c0, cx, cy = 0.0, 0.0, 0.0
+    var = main_fit.variance + PRIOR_CONTACT_VARIANCE
+    return EffectFit(LinearGaussian(c0, (cx, cy), var, 0), 0, PRIOR_SEC, var, None)
 
 
 def _fit_secondary(kind: str, main: str, sec: str, region: RegionFit, levels, axis: int) -> EffectFit | None:
@@ -240,12 +262,14 @@ def learn(rows: list[ExplorationRow], truth: bool = False, moved_cm: float = DEF
                 fits.append(fit)
             am.main[m] = (fits[0], fits[1])
         for m in SHAPES:
+            along_fit = am.main[m][0 if kind == "tap" else 1]
+            travel = along_fit.dist.intercept if along_fit is not None and along_fit.dist.intercept > 0 else param
             for s_ in SHAPES:
                 own = [s for s in samples if s.main_shape == m and s.sec_shape == s_]
                 levels = [(OWN, own), (POOL_SEC, [s for s in samples if s.main_shape == m]), (POOL_ALL, samples)]
-                reg = _learn_region(kind, param, m, s_, levels)
-                fx = _fit_secondary(kind, m, s_, reg, levels, 0)
-                fy = _fit_secondary(kind, m, s_, reg, levels, 1)
+                reg = _learn_region(kind, travel, m, s_, levels)
+                fx = _fit_secondary(kind, m, s_, reg, levels, 0) or _prior_secondary(kind, m, s_, 0, along_fit)
+                fy = _fit_secondary(kind, m, s_, reg, levels, 1) or _prior_secondary(kind, m, s_, 1, along_fit)
                 note = ""
                 if fx is None or fy is None:
                     note = "too few samples inside the region even when pooled over all shape pairs"
