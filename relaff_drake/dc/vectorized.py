@@ -433,7 +433,7 @@ class Compiler:
         if key in self.state_keys:
             if self.ctx == "prior":
                 return self.inline(term, self.an.prior.get(key, ()), b, where, "c")
-            return [(s2, m2) for s2, m2, _ in self.rv_matches(term, time, b, where, facts=True)]
+            return [(s2, m2) for s2, m2, _ in self.rv_matches(term, time, b, where)]
         return self.inline(term, self.an.same.get(key, ()), b, where, "c")
 
     def check_time(self, time, term, where):
@@ -568,7 +568,7 @@ class Compiler:
         return branches
 
     # ---- random variables ---------------------------------------------------------------------------
-    def rv_matches(self, rv, time, b, where, facts=False):
+    def rv_matches(self, rv, time, b, where):
         """[(subst, mask, value)] for every ground random variable (or state fact) matching ``rv``."""
         layer = "s" if time is None else "c"
         if time is not None:
@@ -610,7 +610,6 @@ class Compiler:
             try:
                 found = []
                 for c, s, _m in self.clause_branches(src, None):
-                    h = _resolve(c.head, s)
                     for s2, _m2 in self.split(c.head, (s, None), c.where):
                         g = _resolve(c.head, s2)
                         if not is_ground(g):
