@@ -144,8 +144,12 @@ def test_motor_criterion_judges_true_effects_against_exploration():
 
 @pytest.mark.slow
 def test_demo_command(tmp_path, capsys):
+    # What a user runs: the shipped learned model (the fixture only until one ships).
+    from planning.domain import DEFAULT_MODEL
+
     replay = tmp_path / "demo.html"
-    assert main(["demo", "--model", MODEL, "--record", str(replay)]) == 0
+    model = [] if DEFAULT_MODEL.exists() else ["--model", MODEL]
+    assert main(["demo", *model, "--record", str(replay)]) == 0
     out = capsys.readouterr().out
     assert "watch it live: http://" in out and f"replay saved to {replay}" in out
     assert "goal REACHED" in out
