@@ -132,7 +132,8 @@ def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DE
     reached = np.zeros(n, bool)
     first_cols = np.repeat(first, episodes)
     for t in range(horizon + 1):
-        ok, _ = eng.holds(ps, domain.goal_query, rng)
+        # at t = 0 the particles are copies of the start particles, whose goal check is done
+        ok = holds0[src] if t == 0 else eng.holds(ps, domain.goal_query, rng)[0]
         if ok.any():
             reached[live[ok]] = True
             ps, live = _keep(ps, live, ~ok)
