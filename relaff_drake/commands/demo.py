@@ -48,6 +48,9 @@ def run(args) -> int:
         import time
 
         print("serving Meshcat; Ctrl-C to stop", file=sys.stderr)
-        while True:
-            time.sleep(1.0)
+        try:
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:  # the way to stop serving: not an error
+            pass
     return 0
