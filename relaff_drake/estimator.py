@@ -8,7 +8,8 @@ affordance program (the state transition plus the learned clauses). One step of 
    (``engine.step``), so the particles are samples of P(x_t | z_1:t-1, a_1:t);
 2. check the effect (the paper's "motor skills success", section 6.3): is each observed object
    where the model said it could be?  The observation's density under the predictive distribution
-   (the particles convolved with the perception noise) is compared with the densities of samples
+   (the particles convolved with the perception noise, at least EFFECT_KERNEL_MIN_CM wide) is
+   compared with the densities of samples
    drawn from that same distribution; the fraction of samples that are less likely than the
    observation is a p-value, and the effect counts as predicted when it is >= ``alpha``;
 3. weight: Gaussian perception likelihood N(z; x, sigma^2 I) with each ObservedObject's sigma_cm.
@@ -42,6 +43,10 @@ PVALUE_SAMPLES = 256
 # The smallest perception sigma the filter accepts (cm): a perfect observation (truth perception)
 # would make every weight but one zero.
 MIN_SIGMA_CM = 0.2
+# The effect check's kernel is at least this wide (cm): then an object the model leaves in place but
+# that moved less than ~1.5 cm (the learner's "moved" threshold, 3.03 sigma = the 2-D 1% radius)
+# still counts as predicted, as in exploration, however precise the perception.
+EFFECT_KERNEL_MIN_CM = 0.5
 
 
 @dataclass(frozen=True)
@@ -235,7 +240,7 @@ class ParticleFilter:
             rx, ry = self._rows[oid]
             pred = np.column_stack([value[rx], value[ry]])
             z = np.array([o.x, o.y])
-            pvalues[oid] = predictive_pvalue(pred, uniform, z, s, rng)
+            pvalues[oid] = predictive_pvalue(pred, uniform, z, max(s, EFFECT_KERNEL_MIN_CM), rng)
             if pvalues[oid] < self.alpha:
                 # Not an effect the model predicts: follow the perception for this object.
                 value[rx] = o.x + rng.normal(0.0, s, self.n)

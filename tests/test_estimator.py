@@ -82,6 +82,18 @@ def test_unpredicted_effect_is_reported_and_followed():
     assert any("did not predict" in n for n in b.notes)
 
 
+def test_a_small_bump_of_a_neighbour_is_still_a_predicted_effect():
+    pf = make_filter([("o1", -30, 35), ("o2", 12, 60)])
+    rng = np.random.default_rng(4)
+    b = pf.initialize([seen("o1", -30, 35, 0.25), seen("o2", 12, 60, 0.25)], rng)
+    # o2 (no effect in the model) was nudged by 1 cm: within what exploration calls "not moved".
+    b1 = pf.update(b, TAP, [seen("o1", -19.7, 35, 0.25), seen("o2", 13, 60, 0.25)], rng)
+    assert b1.effect_predicted is True
+    # Pushed by 3 cm, it is an effect the model does not predict.
+    b2 = pf.update(b, TAP, [seen("o1", -19.7, 35, 0.25), seen("o2", 15, 60, 0.25)], rng)
+    assert b2.effect_predicted is False and b2.objects["o2"].effect_pvalue < 0.01
+
+
 def test_no_action_update_only_weighs():
     pf = make_filter([("o1", -30, 35), ("o2", 12, 60)])
     rng = np.random.default_rng(3)
