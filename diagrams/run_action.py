@@ -67,11 +67,18 @@ class ActionOutcome:
 _SKILLS: MotorSkills | None = None
 
 
-def motor_skills() -> MotorSkills:
-    """One MotorSkills (robot-only IK plant) per process: building it costs ~0.2 s."""
+def motor_skills(seed: int | None = None) -> MotorSkills:
+    """One MotorSkills (robot-only IK plant) per process: building it costs ~0.2 s.
+
+    Args:
+        seed: when given, reseed the IK's random restarts (do it once per run or action, e.g. with
+            ``StationScenario.seed``, so that a run does not depend on what the process did before).
+    """
     global _SKILLS
     if _SKILLS is None:
         _SKILLS = MotorSkills()
+    if seed is not None:
+        _SKILLS.ik.rng = np.random.default_rng(seed)
     return _SKILLS
 
 
@@ -147,8 +154,7 @@ def simulate_action(scene: Scene, action: Action, *, belief: ObjectBelief | None
         check_reachable(scene, action)
     scenario = replace(scenario, scene=scene) if scenario is not None else StationScenario(scene)
     t0 = time.perf_counter()
-    skills = motor_skills()
-    skills.ik.rng = np.random.default_rng(scenario.seed)  # IK restarts: the same run for the same seed
+    skills = motor_skills(scenario.seed)  # IK restarts: the same run for the same seed
     diagram, station, executor = build_action_diagram(scenario, meshcat, skills)
     plant = station.GetSubsystemByName("plant")
     simulator = Simulator(diagram)

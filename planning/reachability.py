@@ -136,7 +136,8 @@ def compute_maps(progress: bool = True, restarts: int = 2) -> dict:
     """Solve the right arm's IK over the grid; mirror it for the left arm.
 
     Rows are scanned from the robot outwards; each point first tries warm starts from its solved
-    neighbours (left, below) and the home posture, then ``restarts`` random starts. The solved
+    neighbours (left, below) and the home posture, then ``restarts`` random starts; then holes next
+    to reachable cells are retried from every neighbour's posture (``_fill_holes``). The solved
     postures are kept (``("right", kind, "q")``: (ny, nx, 7), NaN where unreachable) so that the
     executor can start its own IK from them.
 
@@ -175,6 +176,8 @@ def compute_maps(progress: bool = True, restarts: int = 2) -> dict:
                         break
                 if sol is not None:
                     P[iy, ix] = sol[mine]
+    for kind in KINDS:
+        _fill_holes(ik, kind, postures[kind], mine)
     n = 2 * nx * ny
     for kind in KINDS:
         ok = ~np.isnan(postures[kind][..., 0])
@@ -185,6 +188,40 @@ def compute_maps(progress: bool = True, restarts: int = 2) -> dict:
         maps[("left", kind, "q")] = postures[kind][:, ::-1]
     maps["ms_per_point"] = 1000.0 * (time.perf_counter() - t0) / n
     return maps
+
+
+def _fill_holes(ik, kind: str, P: np.ndarray, mine, max_passes: int = 4) -> None:
+    """Retry every unreachable cell next to a reachable one from each neighbour's posture.
+
+    One row-scan misses cells where the warm start sits in the wrong posture branch (gaps between
+    the two finger modes); a neighbour's solution usually reaches them.
+    """
+    from planning.motor_skills import CONTACT_HEIGHT_M
+    from relaff_drake.frames import table_to_world_point, table_to_world_vector
+
+    d_W = table_to_world_vector(1.0, 0.0) if kind == "tap" else table_to_world_vector(0.0, 1.0)
+    ny, nx = P.shape[:2]
+    tried: set = set()
+    for _ in range(max_passes):
+        ok = ~np.isnan(P[..., 0])
+        added = 0
+        for iy, ix in zip(*np.nonzero(~ok)):
+            neighbours = [(iy + a, ix + b) for a in (-1, 0, 1) for b in (-1, 0, 1)
+                          if (a or b) and 0 <= iy + a < ny and 0 <= ix + b < nx and ok[iy + a, ix + b]]
+            p_W = table_to_world_point(GRID_X_CM[ix], GRID_Y_CM[iy], CONTACT_HEIGHT_M * 100)
+            for cell in neighbours:
+                if (iy, ix, cell) in tried:
+                    continue
+                tried.add((iy, ix, cell))
+                q = ik.q_home.copy()
+                q[mine] = P[cell]
+                sol = ik.solve("right", kind, p_W, d_W, q, restarts=0)
+                if sol is not None:
+                    P[iy, ix] = sol[mine]
+                    added += 1
+                    break
+        if not added:
+            return
 
 
 def seed_posture(arm: str, kind: str, hx: float, hy: float, maps: dict | None = None):
