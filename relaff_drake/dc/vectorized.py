@@ -194,6 +194,8 @@ class Compiler:
         # mask register -> the set of (register, polarity) literals it is the conjunction of; lets
         # provably disjoint clause bodies (a frame rule's D vs \+ D) skip their runtime overlap check
         self.lits: dict = {}
+        self.cse: dict = {}  # (f, kind, support, inputs) -> register
+        self.neg: dict = {}  # register of "not x" -> register of x
 
     # ---- registers and ops ------------------------------------------------------------------------
     def reg(self, kind, support=None) -> Reg:
@@ -205,7 +207,21 @@ class Compiler:
         self.ops.append(op)
 
     def fn(self, f, args, kind="num", support=None) -> Reg:
-        """A register computed as f(*args) (args: registers or constants)."""
+        """A register computed as f(*args) (args: registers or constants). f is pure, so the same
+        computation on the same inputs is reused (common subexpressions, e.g. XO - 10 for every S)."""
+        try:
+            key = (f, kind, support, tuple(("r", x.i) if isinstance(x, Reg) else ("c", x) for x in args))
+            hash(key)
+        except TypeError:
+            key = None
+        if key is not None and key in self.cse:
+            return self.cse[key]
+        o = self._fn(f, args, kind, support)
+        if key is not None:
+            self.cse[key] = o
+        return o
+
+    def _fn(self, f, args, kind, support) -> Reg:
         o = self.reg(kind, support)
         oi = o.i
         if len(args) == 2 and isinstance(args[0], Reg) and isinstance(args[1], Reg):
@@ -255,7 +271,7 @@ class Compiler:
         return o
 
     def _lits(self, m) -> frozenset:
-        return self.lits.get(m.i, frozenset({(m.i, True)}))
+        return self.lits.get(m.i, frozenset()) | {(m.i, True)}
 
     def disjoint(self, a, b) -> bool:
         """True when masks a and b can never hold in the same particle (x and not x as conjuncts)."""
@@ -272,6 +288,9 @@ class Compiler:
             return False
         if any(m is None for m in ms):
             return None
+        ids = {m.i for m in ms}
+        if any(self.neg.get(i) in ids for i in ids):
+            return None  # x or not x (a frame rule's two clauses): defined everywhere
         out = ms[0]
         for m in ms[1:]:
             out = self.fn(np.logical_or, [out, m], "bool")
@@ -283,10 +302,8 @@ class Compiler:
         if m is False:
             return None
         o = self.fn(np.logical_not, [m], "bool")
-        lm = self._lits(m)
-        if len(lm) == 1:
-            (r, pol), = lm
-            self.lits[o.i] = frozenset({(r, not pol)})
+        self.lits[o.i] = frozenset({(m.i, False)})
+        self.neg[o.i] = m.i
         return o
 
     def eq(self, x, y):
@@ -605,8 +622,8 @@ class Compiler:
         if src == "state":
             found = [g for (ly, g) in self.eng.state_names if ly == layer and functor_key(g) == key]
         else:
-            saved = (self.ops, self.memo, self.logw)
-            self.ops, self.memo, self.logw = [], dict(self.memo), []
+            saved = (self.ops, self.memo, self.logw, self.cse)
+            self.ops, self.memo, self.logw, self.cse = [], dict(self.memo), [], dict(self.cse)
             try:
                 found = []
                 for c, s, _m in self.clause_branches(src, None):
@@ -618,7 +635,7 @@ class Compiler:
                         if g not in found:
                             found.append(g)
             finally:
-                self.ops, self.memo, self.logw = saved
+                self.ops, self.memo, self.logw, self.cse = saved
         self.enum_memo[k] = found
         return found
 
@@ -1349,13 +1366,13 @@ class VectorEngine:
             cols = [parse_single(x, "action") if isinstance(x, str) else x for x in actions]
         else:
             cols = terms
-        mat = np.zeros((ps.n, len(cols)), bool)
+        mat = np.zeros((len(cols), ps.n), bool)  # filled by contiguous rows, returned as its (N, n) transpose
         by = {g: m for g, m in plan.result}
         for j, g in enumerate(cols):
             if g in by:
                 for sl, m, R in runs:
-                    mat[sl, j] = _mask(by[g], R, m)
-        return [str(g) for g in cols], mat
+                    mat[j, sl] = _mask(by[g], R, m)
+        return [str(g) for g in cols], mat.T
 
     def get(self, ps: ParticleSet, name):
         """(values, defined) of a state variable, e.g. "coordX(o1):t" (symbols decode via ``symbols``)."""
