@@ -13,6 +13,7 @@ observed coordinates). ``friction`` and ``action-noise`` act on the physics and 
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,7 @@ from relaff_drake.dc import ParticleSet
 from relaff_drake.evaluation.criteria import perception_ok as perception_within_tolerance
 from relaff_drake.scene import Scene
 
-from planning.domain import Domain, build_domain
+from planning.domain import Domain, build_domain, model_path
 from planning.goals import Goal, load_goal
 from planning.planner import DEFAULT_EPISODES, DEFAULT_HORIZON, plan
 
@@ -50,6 +51,32 @@ def _goal(goal) -> Goal:
     return goal if isinstance(goal, Goal) else load_goal(int(goal))
 
 
+# Compiling a domain's plans takes seconds for six objects and a learned program (tens of ms per
+# action plan), more than the episode itself. Episodes whose objects have the same ids and shapes
+# share one domain: the program depends on nothing else, and an episode writes its own start
+# coordinates into its start particle instead of reading the program's :0 facts.
+_DOMAINS: OrderedDict = OrderedDict()
+MAX_CACHED_DOMAINS = 8
+
+
+def _file_key(path: Path) -> tuple:
+    return (str(path.resolve()), path.stat().st_mtime_ns)
+
+
+def episode_domain(scene: Scene, goal: Goal, model) -> Domain:
+    """The (cached) planning domain for the objects of ``scene``."""
+    path = model_path(model)
+    key = (_file_key(path), _file_key(goal.path), tuple((o.id, o.shape) for o in scene.objects))
+    domain = _DOMAINS.get(key)
+    if domain is None:
+        domain = build_domain(scene, goal, path)
+        _DOMAINS[key] = domain
+        if len(_DOMAINS) > MAX_CACHED_DOMAINS:
+            _DOMAINS.popitem(last=False)
+    _DOMAINS.move_to_end(key)
+    return domain
+
+
 def run_episode(scene: Scene, goal, options, *, model: str | Path | None = None,
                 episodes: int = DEFAULT_EPISODES, horizon: int = DEFAULT_HORIZON) -> dict:
     """One closed-loop episode in the model world.
@@ -71,9 +98,10 @@ def run_episode(scene: Scene, goal, options, *, model: str | Path | None = None,
         raise ValueError("the model world has no physics: the faults friction and action-noise apply to "
                          "--world physics only")
     rng = np.random.default_rng(options.seed)
-    domain = build_domain(scene, _goal(goal), model or getattr(options, "model", None))
+    domain = episode_domain(scene, _goal(goal), model or getattr(options, "model", None))
     eng = domain.engine
-    truth = eng.prior(1, rng)  # the world's state: one particle
+    # the world's state: one particle, at this scene's coordinates (the domain may be another scene's)
+    truth = with_coordinates(domain, eng.prior(1, rng), {o.id: (o.x, o.y) for o in scene.objects})
     seen = coordinates(domain, truth)
     sizes = {o.id: np.array(o.size_cm) for o in scene.objects}
     actions, plan_seconds, steps, perception_steps = [], [], [], []

@@ -135,3 +135,21 @@ def test_cli_goal_file_and_goal_already_holding(tmp_path, capsys):
                                             {"id": "o2", "model": "sprism_a", "x": 5, "y": 30}]}))
     assert main(["plan", str(near), "--goal", "1", "--model", MODEL, "--episodes", "10"]) == 0
     assert "the goal already holds in this scene" in capsys.readouterr().out
+
+
+def test_model_world_episodes_share_a_domain_without_changing_results():
+    from planning import model_world
+
+    a = parse_scene(PAPER, "paper")
+    b = parse_scene({"objects": [{"id": "o1", "model": "sprism_b", "x": -5, "y": 30},
+                                 {"id": "o2", "model": "sprism_a", "x": 8, "y": 52}]}, "other")
+    opts = EpisodeOptions(seed=4, world="model")
+    strip = lambda r: {k: v for k, v in r.items() if k != "plan_seconds"}  # noqa: E731
+    model_world._DOMAINS.clear()
+    cold_b = run_episode(b, 1, opts, model=MODEL, episodes=100)
+    model_world._DOMAINS.clear()
+    rec_a = run_episode(a, 1, opts, model=MODEL, episodes=100)  # builds the domain b then reuses
+    warm_b = run_episode(b, 1, opts, model=MODEL, episodes=100)
+    assert len(model_world._DOMAINS) == 1
+    assert strip(warm_b) == strip(cold_b)  # b starts from its own coordinates, not a's
+    assert warm_b["final"] != rec_a["final"]
