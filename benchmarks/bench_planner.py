@@ -225,6 +225,43 @@ def timing(args) -> None:
     print(f"load average {os.getloadavg()[0]:.1f} at the end")
 
 
+def learned_program(out: Path) -> Path:
+    """A program in the learned format (relaff learn's writer) from synthetic exploration rows of a
+    known model: tap 10|20 and push 15|25 of the right arm on four shape pairs, the left arm mirrored."""
+    from relaff_drake.learning.dcwriter import write_program
+    from relaff_drake.learning.model import learn
+    from relaff_drake.learning.synthetic import PUSH15, TAP10, TrueAction, synthetic_rows
+
+    tap20 = TrueAction("tap", 20, "right", (19.0, 0.8), (-0.5, 0.3), (12.0, 0.57, 0.02, 0.5), (-0.8, 0.05, -0.1, 0.3))
+    push25 = TrueAction("push", 25, "right", (0.4, 0.35), (23.0, 0.8), (0.2, 0.05, 0.02, 0.3), (15.0, 0.03, 0.4, 0.5))
+    pairs = (("sprism_a", "sprism_a"), ("sprism_a", "bprism_a"), ("bprism_a", "sprism_a"), ("bprism_a", "bprism_a"))
+    rows = []
+    for i, true in enumerate((TAP10, tap20, PUSH15, push25)):
+        rows += synthetic_rows(true, 300, seed=i, pairs=pairs, first_episode=1000 * i)
+    write_program(learn(rows, truth=True), out, "benchmarks/bench_planner.py --learned")
+    return out
+
+
+def learned(args) -> None:
+    """Cold and warm planning steps on the anchor scenes with a learned-format program."""
+    import tempfile
+
+    global MODEL
+    with tempfile.TemporaryDirectory() as tmp:
+        saved, MODEL = MODEL, learned_program(Path(tmp) / "learned.dc")
+        try:
+            clauses = sum(1 for line in MODEL.read_text().splitlines() if ":=" in line and not line.startswith("%"))
+            print(f"\n## A learned-format program ({clauses} clauses from synthetic rows), goal {args.goal}\n")
+            print("| objects | first actions | cold ms | CPU median ms | CPU best ms |")
+            print("|---|---|---|---|---|")
+            for n, k in ((2, 8), (3, 12), (6, 16)):
+                r = time_scene(anchor_scene(n, k), args.goal, args.repeats, args.episodes, args.horizon)
+                print(f"| {n} (anchor) | {r['first_actions']} | {r['cold_ms']:.0f} | {r['cpu_med_ms']:.1f} | "
+                      f"{r['cpu_best_ms']:.1f} |", flush=True)
+        finally:
+            MODEL = saved
+
+
 def sweep(args) -> None:
     from planning.model_world import run_episode
     from relaff_drake.evaluation.records import EpisodeOptions
@@ -267,6 +304,8 @@ def main() -> None:
     ap.add_argument("--no-anchors", dest="anchors", action="store_false",
                     help="skip the scenes with the anchors' 8, 12, 16 first actions for 2, 3, 6 objects")
     ap.add_argument("--profile", action="store_true", help="where a six-object planning step spends its time")
+    ap.add_argument("--learned", action="store_true",
+                    help="also time the anchors with a program in the learned format (synthetic data)")
     ap.add_argument("--no-timing", action="store_true")
     ap.add_argument("--no-sweep", action="store_true")
     args = ap.parse_args()
@@ -274,6 +313,8 @@ def main() -> None:
         timing(args)
     if args.profile:
         profile(args)
+    if args.learned:
+        learned(args)
     if not args.no_sweep:
         sweep(args)
 
