@@ -643,6 +643,12 @@ class Compiler:
         """(clause, subst, mask) for each proof path of each clause (head unified with ``ground``)."""
         out = []
         for c in clauses:
+            # cheap filters before renaming the clause: the head must match the ground variable, and a
+            # body literal action(P) must match this plan's action (none: no step, no action facts)
+            if ground is not None and _unify(c.head, ground, {}, []) is None:
+                continue
+            if not self.action_may_hold(c):
+                continue
             mp: dict = {}
             head = rename(c.head, mp)
             s0 = {} if ground is None else _unify(head, ground, {}, [])
@@ -653,6 +659,14 @@ class Compiler:
             for s, m in self.solve(body, [(s0, None)], c.where):
                 out.append((renamed, s, m))
         return out
+
+    def action_may_hold(self, c) -> bool:
+        if self.eng.static_actions:
+            return True  # action/1 facts in the program: any clause may apply at any time
+        for pat in self.eng.clause_actions(c):
+            if self.action is None or _unify(pat, self.action, {}, []) is None:
+                return False
+        return True
 
     def variable(self, layer, g, where):
         """(defined mask, value) of the ground variable g in this plan (computed once)."""
@@ -1045,6 +1059,8 @@ class VectorEngine:
         self._plans: dict = {}
         self._static_memo: dict = {}
         self._prover = Prover(self.an, None)
+        self.static_actions = ("action", 1) in self.an.static
+        self._clause_actions: dict = {}
         self._plan_prior(frozenset())  # compile now: refusals and program errors surface at build
 
     # ---- symbols and state layout ----------------------------------------------------------------------
@@ -1072,6 +1088,15 @@ class VectorEngine:
             self.state_support[row] = new
             self._version += 1
         return row
+
+    def clause_actions(self, c) -> list:
+        """The patterns P of the literals action(P) in a clause's body (top level, not negated)."""
+        hit = self._clause_actions.get(id(c))
+        if hit is None:
+            hit = [g.args[0] for g in c.body
+                   if isinstance(g, Struct) and g.functor == "action" and len(g.args) == 1]
+            self._clause_actions[id(c)] = hit
+        return hit
 
     def static_solutions(self, goal, where):
         """Solutions of a goal that depends on no random variable (memoised): instances of ``goal``."""
