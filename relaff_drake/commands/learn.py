@@ -17,6 +17,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", default=DEFAULT_OUT, help=f"the DC program to write (default {DEFAULT_OUT})")
     parser.add_argument("--truth", action="store_true",
                         help="fit the simulator's true effects instead of the perceived ones")
+    parser.add_argument("--note", action="append", default=[], metavar="TEXT",
+                        help="a line for the program's header, e.g. how the data was made (repeatable)")
     parser.add_argument("--keep-failed", action="store_true",
                         help="also fit rows where the force trigger stopped the hand before the stroke")
     parser.add_argument("--moved-cm", type=float, default=None,
@@ -41,7 +43,11 @@ def run(args) -> int:
                         "and perceived columns)")
     command = "relaff learn " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if sys.argv[1:2] == ["learn"] \
         else f"relaff learn {shlex.quote(args.data)} --out {shlex.quote(args.out)}"
-    write_program(model, Path(args.out), command)
+    seeds = sorted({r.seed for r in rows})
+    episodes = sorted(r.episode for r in rows)
+    data = (f"Data file: {args.data}: {len(rows)} episodes ({episodes[0]}-{episodes[-1]}) of exploration "
+            f"seed(s) {', '.join(map(str, seeds))}")
+    write_program(model, Path(args.out), command, [data, *args.note])
     for note in model.notes:
         print(f"note: {note}")
     fits = [f for a in model.actions.values() if a.arm != "left"

@@ -74,24 +74,27 @@ def run_with_fallback(fn, engine, program):
         return fn(ref), ref
 
 
-def print_result(args, key: str, value: float, what: str, engine) -> None:
+def print_result(args, key: str, value: float, what: str, engine, ess: float | None = None) -> None:
     if args.json:
         print(json.dumps({key: value, "samples": args.samples}))
     else:
         given = f" | {', '.join(args.evidence)}" if args.evidence else ""
         label = "P" if key == "probability" else "E"
-        print(f"{label}({what}{given}) = {value:.6g}  ({args.samples} samples, {engine.name} engine, seed {args.seed})")
+        eff = f", effective sample size {ess:.0f}" if ess is not None and args.evidence else ""
+        print(f"{label}({what}{given}) = {value:.6g}  ({args.samples} samples{eff}, {engine.name} engine, "
+              f"seed {args.seed})")
 
 
 def run(args) -> int:
-    from relaff_drake.dc import expectation, probability
+    from relaff_drake.dc import expectation
+    from relaff_drake.dc.query import estimate
 
     program = load_program(args)
     engine = make_engine(program, args.engine)
     if args.query is not None:
-        p, engine = run_with_fallback(
-            lambda e: probability(e, args.query, args.evidence, n=args.samples, seed=args.seed), engine, program)
-        print_result(args, "probability", p, args.query, engine)
+        (p, ess), engine = run_with_fallback(
+            lambda e: estimate(e, args.query, args.evidence, n=args.samples, seed=args.seed), engine, program)
+        print_result(args, "probability", p, args.query, engine, ess)
     else:
         v, engine = run_with_fallback(
             lambda e: expectation(e, args.expect, args.evidence, n=args.samples, seed=args.seed), engine, program)

@@ -63,13 +63,13 @@ def _atoms(term, out: set) -> set:
 
 
 def run(args) -> int:
-    from relaff_drake.dc import probability
+    from relaff_drake.dc.query import estimate
 
     program = load_program(args)
     actions = check_actions(program, args.action)
     engine = make_engine(program, args.engine, actions=actions)
-    p, engine = run_with_fallback(
-        lambda e: probability(e, args.query, args.evidence, n=args.samples, seed=args.seed, actions=actions),
+    (p, ess), engine = run_with_fallback(
+        lambda e: estimate(e, args.query, args.evidence, n=args.samples, seed=args.seed, actions=actions),
         engine, program)
-    print_result(args, "probability", p, args.query + " after " + ", ".join(args.action), engine)
+    print_result(args, "probability", p, args.query + " after " + ", ".join(args.action), engine, ess)
     return 0
