@@ -114,13 +114,14 @@ def transition_include(out_path: Path) -> list[str]:
             f"% ---- end of {TRANSITION_DC.name} ----"]
 
 
-def write_program(model: AffordanceModel, out_path: str | Path, command: str) -> str:
+def write_program(model: AffordanceModel, out_path: str | Path, command: str, notes=()) -> str:
     """The program text (also written to ``out_path``).
 
     Args:
         model: the learned model (model.learn).
         out_path: where the program goes; decides whether transition.dc is included or copied.
         command: the command line that produced it, for the header.
+        notes: more header lines (e.g. how the data was made).
     Returns:
         The program text.
     """
@@ -129,6 +130,7 @@ def write_program(model: AffordanceModel, out_path: str | Path, command: str) ->
     lines = [
         "% Relational affordance model (Moldovan et al., section 4.2), learned by relaff_drake.",
         f"% Produced by: {command}",
+        *(f"% {n}" for n in notes),
         f"% Data: {model.n_rows} rows, {model.n_used} used ({effects}); the secondary counts as moved when",
         f"% its displacement exceeds {num(model.moved_cm)} cm. Table frame, cm. gaussian(Mean, Variance): the",
         "% second argument is the variance (cm^2), as in DC.",
