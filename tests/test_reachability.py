@@ -103,3 +103,18 @@ def test_bad_arguments():
         rb.reachable("right", "grasp", 0, 40)
     with pytest.raises(ValueError, match="both"):
         rb.reachable("both", "tap", 0, 40)
+
+
+def test_reach_cli_draws_the_map(tmp_path, capsys):
+    from relaff_drake.cli import main
+
+    assert main(["reach", "--arm", "right", "--action", "tap"]) == 0
+    out = capsys.readouterr().out
+    assert "tap with the right arm, 10 cm" in out and "#" in out
+    rows = [line for line in out.splitlines() if line.startswith("y=")]
+    assert len(rows) == 29  # y from 75 down to 5 cm in 2.5 cm steps
+    png = tmp_path / "map.png"
+    assert main(["reach", "--arm", "both", "--action", "push", "--png", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["reach", "--arm", "both", "--action", "tap"]) == 2
+    assert "two-arm push" in capsys.readouterr().err

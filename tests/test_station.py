@@ -176,3 +176,29 @@ def test_paper_actions_across_the_workspace(model, x, y, text, dx, dy):
     ddx, ddy = out.displacement("o1")
     assert dx[0] <= ddx <= dx[1] and dy[0] <= ddy <= dy[1]
     assert out.status.stopped_by_force is None and not out.status.notes
+
+
+def test_hand_force_port_sees_the_stroke_and_nothing_at_rest():
+    from pydrake.systems.analysis import Simulator
+
+    from diagrams.run_action import belief_from_truth, build_action_diagram
+    from planning.action_executor import ActionCommand
+
+    sc = scene(("o1", "sprism_a", 0, 40))
+    diagram, station, _ = build_action_diagram(StationScenario(sc))
+    sim = Simulator(diagram)
+    root = sim.get_mutable_context()
+    diagram.GetInputPort("executor.command").FixValue(
+        root, ActionCommand(parse_action("tap(o1,right,10)"), belief_from_truth(sc, "o1"), 1))
+    force = station.GetOutputPort("robot.hand_force")
+    status = diagram.GetOutputPort("executor.status")
+    peak = {}
+    t = 0.0
+    while t < 4.0 and not (t > 0.1 and status.Eval(root).finished):
+        t += 0.02
+        sim.AdvanceTo(t)
+        phase = status.Eval(root).phase
+        f = force.Eval(station.GetMyContextFromRoot(root))
+        peak[phase] = np.maximum(peak.get(phase, np.zeros(2)), f)
+    assert max(peak["approach"]) < 1.0  # nothing touched on the way
+    assert peak["stroke"][1] > 1.0 and peak["stroke"][0] == 0.0  # the right hand pushes the box
