@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 from relaff_drake.dc.errors import DCError
 from relaff_drake.dc.program import BUILTINS, Clause, Program, literal_time
-from relaff_drake.dc.terms import Atom, Struct, Timed, Var, functor_key
+from relaff_drake.dc.terms import Atom, Struct, Var, functor_key
 
 ALLOWED_BODY_TIMES = {None: {None}, "0": {None, "0"}, "t": {None, "t"}, "t+1": {None, "t"}}
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from relaff_drake.dc.errors import DCError
 from relaff_drake.dc.parser import Item, parse_text
-from relaff_drake.dc.terms import Atom, LList, Num, Struct, Timed, Var, functor_key
+from relaff_drake.dc.terms import Atom, Struct, Timed, functor_key
 
 # Predicates the engines implement themselves: (name, arity).
 BUILTINS = {

@@ -9,7 +9,7 @@ import numpy as np
 from relaff_drake.dc.errors import DCError
 from relaff_drake.dc.parser import parse_single, parse_term
 from relaff_drake.dc.program import literal_time
-from relaff_drake.dc.terms import Atom, LList, Num, Struct, Timed, is_ground
+from relaff_drake.dc.terms import Num, Struct, Var, is_ground
 
 
 def parse_evidence(text: str):
@@ -125,9 +125,7 @@ def expectation(engine, term, evidence=None, n: int = 10000, seed: int = 0, acti
     return float(np.sum(w * np.where(dfn, vals, 0.0)) / np.sum(w))
 
 
-from relaff_drake.dc.terms import Var as _Var  # noqa: E402
-
-_FreshVar = _Var("_V")
+_FreshVar = Var("_V")  # stands for "any value" when checking an expectation's variable
 
 
 def _check_evidence(engine, evidence) -> None:

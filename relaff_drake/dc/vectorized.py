@@ -27,7 +27,7 @@ from relaff_drake.dc.errors import DCError, VectorizeError
 from relaff_drake.dc.parser import parse_single, parse_term
 from relaff_drake.dc.program import Program, literal_time
 from relaff_drake.dc.query import normalise_evidence
-from relaff_drake.dc.reference import Prover, _user_var, deref, resolve
+from relaff_drake.dc.reference import Prover, _user_var, resolve
 from relaff_drake.dc.terms import (Atom, LList, Num, Struct, Timed, Var, functor_key, is_ground, rename,
                                    term_vars)
 
