@@ -202,3 +202,30 @@ def test_hand_force_port_sees_the_stroke_and_nothing_at_rest():
         peak[phase] = np.maximum(peak.get(phase, np.zeros(2)), f)
     assert max(peak["approach"]) < 1.0  # nothing touched on the way
     assert peak["stroke"][1] > 1.0 and peak["stroke"][0] == 0.0  # the right hand pushes the box
+
+
+def test_executor_runs_successive_commands_in_one_simulation():
+    from pydrake.systems.analysis import Simulator
+
+    from diagrams.run_action import belief_from_truth, build_action_diagram
+    from planning.action_executor import ActionCommand
+
+    sc = scene(("a", "sprism_a", -12, 35), ("b", "sprism_b", 14, 35))
+    diagram, station, _ = build_action_diagram(StationScenario(sc))
+    plant = station.GetSubsystemByName("plant")
+    sim = Simulator(diagram)
+    root = sim.get_mutable_context()
+    status = diagram.GetOutputPort("executor.status")
+    command = diagram.GetInputPort("executor.command")
+    for cid, text in ((1, "tap(a,right,10)"), (2, "tap(b,left,10)")):
+        action = parse_action(text)
+        command.FixValue(root, ActionCommand(action, belief_from_truth(sc, action.obj), cid))
+        t_end = root.get_time() + 8.0
+        while root.get_time() < t_end:
+            sim.AdvanceTo(root.get_time() + 0.1)
+            st = status.Eval(root)
+            if st.command_id == cid and st.finished:
+                break
+        assert st.command_id == cid and st.phase == "done"
+    poses = object_poses_cm(plant, plant.GetMyContextFromRoot(root), sc.ids)
+    assert poses["a"][0] > -12 + 5 and poses["b"][0] < 14 - 5
