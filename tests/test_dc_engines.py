@@ -256,3 +256,17 @@ def test_recursion_static_runs_on_both_and_random_recursion_only_on_the_referenc
         probability(VectorEngine(rnd), "up(1)", n=10, seed=0)
     # P(up(1)) = 1 - P(all false) = 7/8
     assert abs(probability(ReferenceEngine(rnd), "up(1)", n=800, seed=0) - 0.875) < 0.05
+
+
+def test_step_takes_indices_texts_or_one_action():
+    p = Program.from_text("x:0 ~ val(0). x:t+1 ~ val(Y) := x:t ~= X, action(add(D)), Y is X + D.")
+    eng = VectorEngine(p, actions=["add(1)", "add(10)"])
+    rng = np.random.default_rng(0)
+    ps = eng.prior(4, rng)
+    by_index = eng.get(eng.step(ps, np.array([0, 1, 1, 0]), rng), "x:t")[0]
+    by_text = eng.get(eng.step(ps, ["add(1)", "add(10)", "add(10)", "add(1)"], rng), "x:t")[0]
+    assert by_index.tolist() == by_text.tolist() == [1, 10, 10, 1]
+    assert eng.get(eng.step(ps, "add(5)", rng), "x:t")[0].tolist() == [5] * 4  # a new action term
+    assert eng.action_names == ["add(1)", "add(10)", "add(5)"]
+    with pytest.raises(DCError, match="indices into the 3 action terms"):
+        eng.step(ps, np.array([0, 1, 2, 3]), rng)

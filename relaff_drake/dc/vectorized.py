@@ -1241,7 +1241,8 @@ class VectorEngine:
 
         Args:
             ps: particles at time t.
-            actions: an int (N,) array of indices into ``self.actions``, one int, or one action term/text.
+            actions: an int (N,) array of indices into ``self.actions``, one int, one action term/text,
+                or a sequence of N action texts/terms.
             rng: the random generator.
             evidence: about state variables at t+1 (likelihood weighting), e.g. {"coordX(o1):t": 3.2}.
         Returns:
@@ -1251,6 +1252,8 @@ class VectorEngine:
         if isinstance(actions, (str, Struct, Atom)):
             actions = self.action_index(actions)
         acts = np.asarray(actions)
+        if acts.dtype.kind in "UO":  # action texts or terms, one per particle
+            acts = np.array([self.action_index(a) for a in acts.ravel()], dtype=np.intp).reshape(acts.shape)
         single = acts.ndim == 0
         if single:
             acts = np.full(n, int(acts))
