@@ -80,14 +80,13 @@ class ActionExecutor:
 
 def _make_executor(skills: MotorSkills, force_threshold_n: float, q_initial):
     from pydrake.common.value import Value
+    from pydrake.multibody.tree import JointActuatorIndex
     from pydrake.systems.framework import BasicVector, LeafSystem
 
     nq = skills.ik.num_q
     # desired_state is in q order; the plant's PD ports want actuator order: they must coincide.
     plant = skills.ik.plant
     for i in range(plant.num_actuators()):
-        from pydrake.multibody.tree import JointActuatorIndex
-
         if plant.get_joint_actuator(JointActuatorIndex(i)).joint().position_start() != i:
             raise RuntimeError("robot model: actuator order differs from joint position order")
 
