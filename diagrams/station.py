@@ -12,7 +12,8 @@ Exported ports (``<instance>.<signal>``):
 
 The arms are tracked by the plant's own PD actuators (gains in the robot SDF) with gravity
 compensation from ``InverseDynamics`` on a robot-only plant added on the actuation port. Contact:
-hydroelastic with compliant boxes at a 5 ms step (field-notes.md); the friction is in the SDFs.
+hydroelastic with compliant boxes at a 5 ms step (field-notes.md); the friction is in the SDFs, an
+object's scaled per scenario by ``friction_factors`` (the evaluation's friction fault).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from models import robot as R
-from models.objects import object_sdf_text
+from models.objects import friction_mu, object_sdf_text
 from relaff_drake.catalogue import TABLE_THICKNESS_CM
 from relaff_drake.errors import UserError
 from relaff_drake.frames import (table_to_world_point, world_to_table_xy, yaw_table_to_world,
@@ -46,6 +47,9 @@ class StationScenario:
         contact_approximation: "lagged" or "sap" (SAP needs the short relaxation times in the SDFs).
         seed: for anything random downstream (IK restarts of the executor).
         cameras: add the two eye cameras (diagrams/cameras.py) and export their ports.
+        friction_factors: {object id: factor} making that object's friction with the table the
+            factor times normal (models/objects.py friction_mu; the evaluation's friction fault);
+            objects left out, and None, keep normal friction; the table and hands never change.
     """
 
     scene: Scene
@@ -54,6 +58,31 @@ class StationScenario:
     contact_approximation: str = "lagged"
     seed: int = 0
     cameras: bool = False
+    friction_factors: dict[str, float] | None = None
+
+    def __post_init__(self):
+        check_friction_factors(self.scene, self.friction_factors)
+
+
+def check_friction_factors(scene: Scene, factors: dict | None) -> None:
+    """Refuse friction factors for objects not in ``scene`` or outside (0, max_friction_factor()).
+
+    Raises:
+        UserError: naming the scene, the object and the reason.
+    """
+    if factors is None:
+        return
+    if not isinstance(factors, dict):
+        raise UserError(f"{scene.source}: friction factors must be a dict {{object id: factor}}, "
+                        f"got {type(factors).__name__}")
+    for oid, f in factors.items():
+        if oid not in scene.ids:
+            raise UserError(f"{scene.source}: friction factor for {oid!r}: no such object "
+                            f"(objects: {', '.join(scene.ids)})")
+        try:
+            friction_mu(f)
+        except ValueError as e:
+            raise UserError(f"{scene.source}: object {oid!r}: {e}") from None
 
 
 def package_map_add(parser) -> None:
@@ -88,9 +117,12 @@ def robot_only_plant():
     return plant
 
 
-def add_robot_table_objects(plant, scene: Scene):
+def add_robot_table_objects(plant, scene: Scene, friction_factors: dict[str, float] | None = None):
     """Parse the robot, the table and the scene's objects into ``plant`` (not finalized).
 
+    Args:
+        friction_factors: per object id, its friction with the table relative to normal
+            (StationScenario.friction_factors; checked by check_friction_factors).
     Returns:
         (robot instance, table instance, {object id: model instance}).
     """
@@ -103,11 +135,14 @@ def add_robot_table_objects(plant, scene: Scene):
     (table,) = parser.AddModels(url=TABLE_URL)
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("top", table),
                      RigidTransform([0.0, 0.40, -TABLE_THICKNESS_CM / 200.0]))
+    check_friction_factors(scene, friction_factors)
+    factors = friction_factors or {}
     objects = {}
     for o in scene.objects:
         if o.id in RESERVED_INSTANCE_NAMES:
             raise UserError(f"{scene.source}: object {o.id!r}: that id is reserved for the station's own models")
-        (inst,) = parser.AddModelsFromString(object_sdf_text(o.model, o.id, o.color), "sdf")
+        (inst,) = parser.AddModelsFromString(
+            object_sdf_text(o.model, o.id, o.color, factors.get(o.id, 1.0)), "sdf")
         X_WB = RigidTransform(RollPitchYaw(0, 0, yaw_table_to_world(o.yaw_deg)),
                               table_to_world_point(o.x, o.y, o.size_cm[2] / 2.0))
         plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("body", inst), X_WB)
@@ -208,7 +243,7 @@ def MakeStation(scenario: StationScenario, meshcat=None):
         MultibodyPlantConfig(time_step=scenario.time_step, contact_model=scenario.contact_model,
                              discrete_contact_approximation=scenario.contact_approximation),
         builder)
-    robot, _, _ = add_robot_table_objects(plant, scenario.scene)
+    robot, _, _ = add_robot_table_objects(plant, scenario.scene, scenario.friction_factors)
     plant.Finalize()
     plant.SetDefaultPositions(robot, np.array(home_positions()))
 

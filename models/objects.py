@@ -7,6 +7,7 @@ and substitutes the instance's colour, so several instances of one model can sha
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
@@ -15,6 +16,8 @@ from relaff_drake.catalogue import CATALOGUE, model as catalogue_model
 OBJECTS_DIR = Path(__file__).resolve().parent / "objects"
 # Painted wood on the table's laminate, and on the other boxes.
 OBJECT_MU = (0.4, 0.5)  # (dynamic, static)
+# The table's own friction (models/table/table.sdf); a friction factor never changes it.
+TABLE_MU = (0.4, 0.5)
 HYDROELASTIC_MODULUS = 1e7
 RESOLUTION_HINT_M = 0.01
 RELAXATION_TIME_S = 0.01
@@ -65,13 +68,53 @@ def generated_sdf_text(model: str) -> str:
 """
 
 
-def object_sdf_text(model: str, instance: str, color: tuple[float, float, float]) -> str:
+def combined_mu(a: float, b: float) -> float:
+    """Drake's friction coefficient for a contact between two geometries with coefficients a, b."""
+    return 2.0 * a * b / (a + b)
+
+
+def max_friction_factor() -> float:
+    """The largest factor ``friction_mu`` can realise (exclusive): the object's own coefficient
+    grows without bound as the factor approaches it (2 while object and table are alike)."""
+    return min(2.0 * t / combined_mu(t, o) for t, o in zip(TABLE_MU, OBJECT_MU))
+
+
+def friction_mu(factor: float) -> tuple[float, float]:
+    """The object's own (dynamic, static) friction that makes its contact with the table
+    ``factor`` times as slippery-or-sticky as normal (the evaluation's friction fault).
+
+    Drake combines two coefficients as 2ab/(a+b), so scaling the object's own coefficients by f
+    would change the box-table friction by less than f (by 0.82 for f = 0.7); solving
+    combined_mu(table, m) = f * combined_mu(table, object) for m makes the sliding friction off
+    by exactly f. Contacts with the hands and other objects change in the same direction.
+
+    Args:
+        factor: in (0, max_friction_factor()); 1 gives OBJECT_MU.
+    Returns:
+        (mu_dynamic, mu_static); static >= dynamic is kept.
+    Raises:
+        ValueError: the factor is not a finite number in that interval.
+    """
+    top = max_friction_factor()
+    if not (isinstance(factor, (int, float)) and math.isfinite(factor) and 0.0 < factor < top):
+        raise ValueError(f"a friction factor must be a number in (0, {top:g}), got {factor!r}")
+    out = []
+    for t, o in zip(TABLE_MU, OBJECT_MU):
+        c = factor * combined_mu(t, o)
+        out.append(c * t / (2.0 * t - c))
+    return out[0], out[1]
+
+
+def object_sdf_text(model: str, instance: str, color: tuple[float, float, float],
+                    friction_factor: float = 1.0) -> str:
     """The model's SDF text for one instance: model renamed to ``instance``, colour substituted.
 
     Args:
         model: catalogue model name (e.g. "sprism_a").
         instance: the scene object's id; it becomes the Drake model-instance name.
         color: RGB in [0, 1].
+        friction_factor: the object-table friction relative to normal (``friction_mu``); 1 leaves
+            the file's friction as it is.
     Returns:
         SDFormat text to pass to ``Parser.AddModelsFromString(text, "sdf")``.
     """
@@ -81,6 +124,11 @@ def object_sdf_text(model: str, instance: str, color: tuple[float, float, float]
     text, n = re.subn(r'<model name="[^"]*">', f'<model name="{instance}">', text, count=1)
     if n != 1:
         raise ValueError(f"{object_sdf_path(model)}: no <model name=...> element to rename")
+    if friction_factor != 1.0:
+        for tag, mu in zip(("mu_dynamic", "mu_static"), friction_mu(friction_factor)):
+            text, n = re.subn(rf"<drake:{tag}>[^<]*</drake:{tag}>", f"<drake:{tag}>{mu:.6g}</drake:{tag}>", text)
+            if n != 1:
+                raise ValueError(f"{object_sdf_path(model)}: expected one <drake:{tag}>, found {n}")
     return text
 
 
