@@ -196,6 +196,7 @@ class Compiler:
         self.lits: dict = {}
         self.cse: dict = {}  # (f, kind, support, inputs) -> register
         self.neg: dict = {}  # register of "not x" -> register of x
+        self.filtered: dict = {}  # id(clause list) -> (the list, its clauses that the action allows)
 
     # ---- registers and ops ------------------------------------------------------------------------
     def reg(self, kind, support=None) -> Reg:
@@ -492,9 +493,10 @@ class Compiler:
         self.active.append(key)
         try:
             s, m = b
+            call = _resolve(term, s)
             out = []
-            for c in clauses:
-                if c.dist is not None:
+            for c in self.with_action(clauses):
+                if c.dist is not None or not _may_match(c.head, call):
                     continue
                 mp: dict = {}
                 conds = []
@@ -642,12 +644,9 @@ class Compiler:
     def clause_branches(self, clauses, ground):
         """(clause, subst, mask) for each proof path of each clause (head unified with ``ground``)."""
         out = []
-        for c in clauses:
-            # cheap filters before renaming the clause: the head must match the ground variable, and a
-            # body literal action(P) must match this plan's action (none: no step, no action facts)
-            if ground is not None and _unify(c.head, ground, {}, []) is None:
-                continue
-            if not self.action_may_hold(c):
+        for c in self.with_action(clauses):
+            # a cheap filter before renaming the clause: the head must match the ground variable
+            if ground is not None and not _may_match(c.head, ground):
                 continue
             mp: dict = {}
             head = rename(c.head, mp)
@@ -659,6 +658,14 @@ class Compiler:
             for s, m in self.solve(body, [(s0, None)], c.where):
                 out.append((renamed, s, m))
         return out
+
+    def with_action(self, clauses) -> list:
+        """The clauses whose body literals action(P) can match this plan's action (none: no step and
+        no action facts), filtered once per clause list and plan."""
+        hit = self.filtered.get(id(clauses))
+        if hit is None:
+            hit = self.filtered[id(clauses)] = (clauses, [c for c in clauses if self.action_may_hold(c)])
+        return hit[1]
 
     def action_may_hold(self, c) -> bool:
         if self.eng.static_actions:
@@ -989,6 +996,23 @@ _PURE_BUILTINS = {("is", 2), ("=", 2), ("\\=", 2), ("==", 2), ("\\==", 2), ("<",
 
 # the parameters check_numeric_params looks at, per distribution
 _CHECKED_PARAMS = {"gaussian": (1,), "contUniform": (0, 1), "poisson": (0,), "beta": (0, 1), "gamma": (0, 1)}
+
+
+def _may_match(head, call) -> bool:
+    """False when a clause head cannot unify with a call because two constant arguments differ (a
+    conservative test without renaming: variables are never compared)."""
+    if isinstance(head, Struct) and isinstance(call, Struct):
+        if head.functor != call.functor or len(head.args) != len(call.args):
+            return False
+        for a, b in zip(head.args, call.args):
+            if isinstance(a, (Atom, Num)) and isinstance(b, (Atom, Num)) and a != b:
+                return False
+            if isinstance(a, Struct) and isinstance(b, Struct) and not _may_match(a, b):
+                return False
+        return True
+    if isinstance(head, Atom) and isinstance(call, Atom):
+        return head == call
+    return not (isinstance(head, (Atom, Num)) and isinstance(call, (Atom, Num)))
 
 
 def _unwrap(t):
