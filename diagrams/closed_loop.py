@@ -43,6 +43,8 @@ START_TIME_S = 1.0
 # Where Meshcat's camera looks from and at (world frame, m): across the table towards the robot.
 CAMERA_W = (0.75, 1.25, 0.75)
 CAMERA_TARGET_W = (0.0, 0.25, 0.1)
+# Tells the episode's friction-fault generator apart from its other streams of the same seed.
+FRICTION_STREAM = 7001
 
 
 @dataclass(frozen=True)
@@ -57,6 +59,9 @@ class LoopOptions:
         seed: every random number of the run (planner, filter, faults) derives from it.
         model: the affordance program (default models/affordances/default.dc).
         perception_noise_cm, missed_detection: perception faults (relaff_drake/evaluation/faults.py).
+        friction_factors: physics fault: {object id: factor} on each object's friction with the
+            table (StationScenario.friction_factors); None: normal friction.
+        action_noise_cm: physics fault: sigma (cm) of the executor's stroke start/end perturbation.
         exploration: the exploration CSV whose true effects define motor-skill success (default
             data/exploration.csv when it exists, else the estimator's model-prediction check).
     """
@@ -70,6 +75,8 @@ class LoopOptions:
     model: str | None = None
     perception_noise_cm: float = 0.0
     missed_detection: float = 0.0
+    friction_factors: dict[str, float] | None = None
+    action_noise_cm: float = 0.0
     exploration: str | None = None
 
     def __post_init__(self):
@@ -228,7 +235,8 @@ def build_closed_loop(scene: Scene, goal, options: LoopOptions, meshcat=None) ->
     stereo = options.perception == "stereo"
     builder = DiagramBuilder()
     station = builder.AddNamedSystem(
-        "station", MakeStation(StationScenario(scene, seed=options.seed, cameras=stereo), meshcat))
+        "station", MakeStation(StationScenario(scene, seed=options.seed, cameras=stereo,
+                                               friction_factors=options.friction_factors), meshcat))
     colours = {o.id: o.color for o in scene.objects}
     if stereo:
         perception = add_stereo_perception(builder, station, colours)
@@ -246,7 +254,8 @@ def build_closed_loop(scene: Scene, goal, options: LoopOptions, meshcat=None) ->
     estimator = builder.AddSystem(AffordanceStateEstimator(world, colours, seed=options.seed + 1))
     planner = builder.AddSystem(AffordancePlanner(world, options.max_actions, options.episodes, options.horizon,
                                                   seed=options.seed + 2))
-    executor = builder.AddSystem(ActionExecutor(motor_skills()))
+    executor = builder.AddSystem(ActionExecutor(motor_skills(), action_noise_cm=options.action_noise_cm,
+                                                seed=options.seed))
 
     builder.Connect(observed, estimator.GetInputPort("observed_objects"))
     builder.Connect(executor.GetOutputPort("status"), estimator.GetInputPort("executor_status"))
@@ -473,16 +482,25 @@ def run_episode(scene: Scene, goal: int, options) -> dict:
     from planning.goals import load_goal
 
     faults = options.faults
-    if faults.friction_range or faults.action_noise_cm:
-        raise UserError("the physics loop applies perception faults only (perception-noise, missed-detection); "
-                        "friction and action-noise are not implemented in the station yet")
+    # The episode's friction draw has its own stream of the episode seed (the executor's action
+    # noise and the perception faults have theirs).
+    friction = (faults.friction_factors(scene.ids, np.random.default_rng([options.seed, FRICTION_STREAM]))
+                if faults.friction_range else None)
     loop_options = LoopOptions(perception=options.perception, max_actions=options.max_actions, seed=options.seed,
                                model=getattr(options, "model", None),
                                perception_noise_cm=faults.perception_noise_cm,
-                               missed_detection=faults.missed_detection)
+                               missed_detection=faults.missed_detection,
+                               friction_factors=friction, action_noise_cm=faults.action_noise_cm)
     r = run_loop(scene, load_goal(goal), loop_options)
-    return {"success": r.success, "actions": r.actions, "motor_ok": all(r.motor_ok_steps),
-            "perception_ok": all(r.perception_ok_steps), "plan_seconds": r.plan_seconds,
-            "motor_ok_steps": r.motor_ok_steps, "perception_ok_steps": r.perception_ok_steps,
-            "steps": r.steps, "stop_reason": r.reason, "motor_criterion": r.motor_criterion,
-            "sim_seconds": round(r.sim_seconds, 3)}
+    record = {"success": r.success, "actions": r.actions, "motor_ok": all(r.motor_ok_steps),
+              "perception_ok": all(r.perception_ok_steps), "plan_seconds": r.plan_seconds,
+              "motor_ok_steps": r.motor_ok_steps, "perception_ok_steps": r.perception_ok_steps,
+              "steps": r.steps, "stop_reason": r.reason, "motor_criterion": r.motor_criterion,
+              "sim_seconds": round(r.sim_seconds, 3)}
+    if friction is not None:
+        record["friction_factors"] = {k: round(v, 4) for k, v in friction.items()}
+    return record
+
+
+# Every fault of relaff_drake/evaluation/faults.py applies here (relaff_drake/evaluation/loops.py).
+run_episode.supported_faults = {"perception_noise_cm", "missed_detection", "friction_range", "action_noise_cm"}

@@ -9,6 +9,11 @@ Ports
     output done           [1.0] when no action is running, else [0.0]
     output status         abstract ExecutionStatus (command id, phase, force stop, notes)
 
+With ``action_noise_cm`` > 0 (the evaluation's action-noise fault) each command's hand strokes
+have their start and end points moved by N(0, sigma^2) cm in the table plane
+(motor_skills.perturb_strokes), drawn from a generator seeded by (``seed``, command id): the
+same command perturbs the same way in every run, whatever ran before. The status notes say how.
+
 An action runs as the MotorSkills segments approach -> stroke -> release -> retreat. The approach
 and the retreat are guarded: a hand force above ``force_threshold_n`` stops them (the paper's force
 trigger). A stopped approach skips the stroke and retreats from where the hand is; a stopped
@@ -23,13 +28,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planning.motor_skills import ActionUnreachable, MotorSkills, ObjectBelief, hand_strokes
+from planning.motor_skills import ActionUnreachable, MotorSkills, ObjectBelief, hand_strokes, perturb_strokes
 from relaff_drake.actions import Action
+from relaff_drake.frames import world_to_table_point
 
 FORCE_THRESHOLD_N = 3.0
 UPDATE_PERIOD_S = 0.01
 # A guard ignores the first moments of its segment (the hand may still be leaving a contact).
 GUARD_DELAY_S = 0.05
+# Tells the action-noise generator's seed apart from the run's other streams of the same seed.
+ACTION_NOISE_STREAM = 7002
 
 
 @dataclass(frozen=True)
@@ -71,14 +79,46 @@ class _Mode:
 
 
 class ActionExecutor:
-    """Factory wrapper so that importing this module does not import Drake."""
+    """Factory wrapper so that importing this module does not import Drake.
+
+    Args:
+        skills: the motor skills (IK) to plan with.
+        force_threshold_n: the guard's force trigger (N).
+        q_initial: the arm's joint targets before the first command (default home).
+        action_noise_cm: sigma of the stroke perturbation (cm, >= 0; 0: strokes as planned).
+        seed: with the command id, seeds the perturbation (>= 0).
+    """
 
     def __new__(cls, skills: MotorSkills | None = None, force_threshold_n: float = FORCE_THRESHOLD_N,
-                q_initial=None):
-        return _make_executor(skills or MotorSkills(), force_threshold_n, q_initial)
+                q_initial=None, action_noise_cm: float = 0.0, seed: int = 0):
+        if not (np.isfinite(action_noise_cm) and action_noise_cm >= 0):
+            raise ValueError(f"action_noise_cm must be a finite number >= 0, got {action_noise_cm!r}")
+        if int(seed) < 0:
+            raise ValueError(f"seed must be >= 0, got {seed}")
+        return _make_executor(skills or MotorSkills(), force_threshold_n, q_initial, float(action_noise_cm),
+                              int(seed))
 
 
-def _make_executor(skills: MotorSkills, force_threshold_n: float, q_initial):
+def noisy_strokes(cmd: ActionCommand, sigma_cm: float, seed: int):
+    """The command's hand strokes perturbed by the action-noise fault, and a note saying how.
+
+    Returns:
+        (strokes, note); (None, None) when sigma_cm is 0 (the plan then makes the nominal strokes).
+    """
+    if not sigma_cm:
+        return None, None
+    rng = np.random.default_rng([seed, ACTION_NOISE_STREAM, int(cmd.command_id) % 2**32])
+    nominal = hand_strokes(cmd.action, cmd.belief)
+    strokes = perturb_strokes(nominal, sigma_cm, rng)
+    moved = []
+    for a, b in zip(nominal, strokes):
+        ds = (world_to_table_point(b.start_W) - world_to_table_point(a.start_W))[:2]
+        de = (world_to_table_point(b.end_W) - world_to_table_point(a.end_W))[:2]
+        moved.append(f"{a.arm} start ({ds[0]:+.1f}, {ds[1]:+.1f}), end ({de[0]:+.1f}, {de[1]:+.1f})")
+    return strokes, f"action noise {sigma_cm:g} cm: {'; '.join(moved)} cm"
+
+
+def _make_executor(skills: MotorSkills, force_threshold_n: float, q_initial, action_noise_cm: float, seed: int):
     from pydrake.common.value import Value
     from pydrake.multibody.tree import JointActuatorIndex
     from pydrake.systems.framework import BasicVector, LeafSystem
@@ -139,11 +179,14 @@ def _make_executor(skills: MotorSkills, force_threshold_n: float, q_initial):
                 state.get_mutable_abstract_state(self._mode).set_value(m)
 
         def _start(self, cmd: ActionCommand, q_now, t) -> _Mode:
+            strokes, noise_note = noisy_strokes(cmd, action_noise_cm, seed)
+            noted = (noise_note,) if noise_note else ()
             try:
-                plan = self.skills.plan(cmd.action, cmd.belief, q_now)
+                plan = self.skills.plan(cmd.action, cmd.belief, q_now, strokes)
             except ActionUnreachable as e:
-                return _Mode(ExecutionStatus(cmd.command_id, "unreachable", None, (str(e),)), q_hold=q_now.copy())
-            return _Mode(ExecutionStatus(cmd.command_id, plan.segments[0].name, None, tuple(plan.notes)),
+                return _Mode(ExecutionStatus(cmd.command_id, "unreachable", None, (str(e),) + noted),
+                             q_hold=q_now.copy())
+            return _Mode(ExecutionStatus(cmd.command_id, plan.segments[0].name, None, noted + tuple(plan.notes)),
                          _Frozen(plan.segments), _Frozen(s.trajectory() for s in plan.segments), 0, t, None)
 
         def _advance(self, m: _Mode, q_now, t, force, cmd) -> _Mode:

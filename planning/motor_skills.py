@@ -140,6 +140,32 @@ def hand_strokes(action: Action, belief: ObjectBelief) -> list[HandStroke]:
     return out
 
 
+def perturb_strokes(strokes: list[HandStroke], sigma_cm: float, rng: np.random.Generator) -> list[HandStroke]:
+    """The strokes with each start and end point moved by independent N(0, sigma^2) cm along the
+    table's x and y (the evaluation's action-noise fault, as Faults.perturb_waypoints defines it):
+    the hand then starts off its pre-action pose and strokes in a slightly wrong direction and length.
+
+    Args:
+        strokes: hand_strokes(...) output.
+        sigma_cm: the noise's standard deviation (cm); 0 returns ``strokes`` itself, drawing nothing.
+        rng: where the noise comes from (four draws per stroke: start dx, dy, end dx, dy).
+    Returns:
+        New HandStrokes (same arms, kinds and contact height).
+    """
+    if not sigma_cm:
+        return strokes
+    out = []
+    for s in strokes:
+        d = rng.normal(0.0, sigma_cm, 4)
+        start = s.start_W + table_to_world_vector(d[0], d[1])
+        end = s.end_W + table_to_world_vector(d[2], d[3])
+        length = float(np.linalg.norm(end - start))
+        # A stroke shrunk to (almost) nothing by huge noise keeps its direction: a face needs one.
+        direction = (end - start) / length if length > 1e-4 else s.direction_W
+        out.append(HandStroke(s.arm, s.kind, start, direction, length))
+    return out
+
+
 @dataclass
 class Segment:
     """A joint-space path: knots q (N, 14) at times t (N,) from the segment's start."""
@@ -412,13 +438,17 @@ class MotorSkills:
             q = sol
         return q
 
-    def plan(self, action: Action, belief: ObjectBelief, q_now: np.ndarray) -> ActionPlan:
+    def plan(self, action: Action, belief: ObjectBelief, q_now: np.ndarray,
+             strokes: list[HandStroke] | None = None) -> ActionPlan:
         """The whole action from the robot's current joint angles back to home.
 
+        Args:
+            strokes: the hand strokes to make instead of ``hand_strokes(action, belief)`` (e.g.
+                perturbed by ``perturb_strokes``).
         Raises:
             ActionUnreachable: the pre-action pose or the stroke's start has no IK solution.
         """
-        strokes = hand_strokes(action, belief)
+        strokes = hand_strokes(action, belief) if strokes is None else strokes
         q_now = np.asarray(q_now, dtype=float)
         segments: list[Segment] = []
         notes: list[str] = []
