@@ -79,3 +79,15 @@ def test_partial_last_line_is_cut(tmp_path):
     assert repair_partial_line(path)
     assert not repair_partial_line(path)
     assert [r.episode for r in read_exploration_csv(path)] == [0]
+
+
+def test_writing_what_was_read_gives_the_same_text(tmp_path):
+    from dataclasses import replace
+
+    rows = synthetic_rows(TAP10, 3, seed=6, perception_sd=0.5)
+    rows[0] = replace(rows[0], displX_sec_true=-0.00001, displY_sec_true=2.99999)
+    path = _write(tmp_path, rows)
+    again = tmp_path / "again.csv"
+    write_rows(again, read_exploration_csv(path))
+    assert again.read_text() == path.read_text()
+    assert ",0,3," in path.read_text().splitlines()[1] + ","

@@ -119,8 +119,10 @@ class ExplorationRow:
 
 
 def format_number(v: float) -> str:
-    """Floats as written in the CSV: 4 decimals (0.1 mm), integers without a fraction."""
-    return str(int(v)) if float(v).is_integer() else f"{v:.4f}"
+    """Floats as written in the CSV: 4 decimals (0.1 mm), integers without a fraction. Rounded
+    first, so that reading and writing a file again gives the same text (resume rewrites it)."""
+    v = round(float(v), 4) + 0.0  # + 0.0 turns -0.0 into 0.0
+    return str(int(v)) if v.is_integer() else f"{v:.4f}"
 
 
 def _parse_float(text: str, where: str, column: str, optional: bool) -> float | None:
