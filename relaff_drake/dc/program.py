@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 from relaff_drake.dc.errors import DCError
@@ -52,6 +53,13 @@ class Clause:
         return h + (" := " + ", ".join(str(b) for b in self.body) if self.body else "") + "."
 
 
+@lru_cache(maxsize=64)
+def _parse_cached(text: str, source: str) -> tuple:
+    """Parsed items of a program text (immutable); a learned model re-read for every scene of an
+    evaluation is parsed once."""
+    return tuple(parse_text(text, source))
+
+
 def literal_time(goal) -> tuple[object, str | None]:
     """(term, time) of a body literal or random-variable reference."""
     if isinstance(goal, Timed):
@@ -86,7 +94,7 @@ class Program:
         self.add_text(text, str(path), _seen + (path.resolve(),))
 
     def add_text(self, text: str, source: str = "<text>", _seen: tuple = ()) -> None:
-        for item in parse_text(text, source):
+        for item in _parse_cached(text, source):
             if item.kind == "directive":
                 self._directive(item, source, _seen)
             else:
