@@ -84,3 +84,13 @@ def test_metrics_flag_a_wrong_model(learned, tmp_path):
     bad = by_action(predict(tmp_path / "wrong.dc", held, 500, 0), 1.5)["all"]
     assert good["main_rmse"] < 1.5 < 5 < bad["main_rmse"]
     assert good["main_coverage95"] > bad["main_coverage95"]
+
+
+def test_an_action_the_program_does_not_model_is_named(learned, tmp_path, capsys):
+    d, _ = learned
+    from relaff_drake.learning.synthetic import PUSH15
+
+    held = tmp_path / "push.csv"
+    write_rows(held, synthetic_rows(PUSH15, 4, seed=17))
+    assert main(["validate", str(d / "m.dc"), str(held), "--samples", "50"]) == 0
+    assert "defines no effect of push(15, right): its objects are predicted to stay" in capsys.readouterr().err

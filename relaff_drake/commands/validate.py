@@ -4,6 +4,7 @@ held-out exploration effects (RMSE, log-likelihood, 95% coverage, interaction-re
 from __future__ import annotations
 
 import json
+import sys
 
 from relaff_drake.errors import UserError
 
@@ -55,6 +56,8 @@ def run(args) -> int:
     if not pred.rows:
         raise UserError(f"{args.heldout}: no executed, fully perceived row to validate on")
     results = by_action(pred, args.moved_cm)
+    for a in pred.undefined_actions:
+        print(f"note: {args.model} defines no effect of {a}: its objects are predicted to stay", file=sys.stderr)
     if args.json:
         print(json.dumps({"model": args.model, "heldout": args.heldout, "samples": args.samples,
                           "failed_executions": failed, "failed_included": args.keep_failed,

@@ -16,7 +16,7 @@ Metrics per action (kind, parameter, arm) and over all rows:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +36,7 @@ class Predictions:
     rows: list[ExplorationRow]
     samples: dict[str, np.ndarray]  # effect name -> (n_rows, n_samples) predicted displacements
     observed: dict[str, np.ndarray]  # effect name -> (n_rows,)
+    undefined_actions: list[str] = field(default_factory=list)  # no clause of the program applies
 
 
 def row_scene(row: ExplorationRow) -> Scene:
@@ -87,10 +88,13 @@ def predict(model_path: str | Path, rows: list[ExplorationRow], n_samples: int, 
     samples = {e: np.zeros((len(used), n_samples)) for e in EFFECTS}
     observed = {e: np.zeros(len(used)) for e in EFFECTS}
     per_action: dict = {}
+    undefined = []
     for i, row in enumerate(used):
         key = (row.action, row.arm, row.param)
         if key not in per_action:
             per_action[key] = _for_action(base, *key)
+            if not any(_mentions_action(c) and not _other_action(c, *key) for c in base.clauses):
+                undefined.append(f"{row.action}({_p(row.param)}, {row.arm})")
         program = per_action[key].copy()
         scene = row_scene(row)
         program.add_scene(scene)
@@ -106,7 +110,13 @@ def predict(model_path: str | Path, rows: list[ExplorationRow], n_samples: int, 
                                      f"episode {row.episode}: does the program include transition.dc?")
                 samples[f"displ{axis}_{who}"][i] = vals - start
                 observed[f"displ{axis}_{who}"][i] = obs[f"displ{axis}_{who}"]
-    return Predictions(used, samples, observed)
+    return Predictions(used, samples, observed, undefined)
+
+
+def _mentions_action(clause) -> bool:
+    from relaff_drake.dc.terms import Struct
+
+    return any(isinstance(lit, Struct) and lit.functor == "action" for lit in clause.body)
 
 
 def _other_action(clause, kind: str, arm: str, param: float) -> bool:
