@@ -12,8 +12,9 @@ Pooling, when a configuration has too few samples for a clause (lcg.required_sam
 object's Gaussian falls back from its main shape to all main shapes of the action; the region and
 the secondary's fits fall back from the shape pair to all pairs with that main shape, then to all
 pairs of the action, in the geometry-normalised coordinates of geometry.py (so pairs of different
-sizes share what does not depend on size); the region's last resort is the geometric prior. A
-clause that cannot be fitted even then is left out, and the program says so.
+sizes share what does not depend on size). The last resorts are priors from the contact geometry:
+the region spans from touching to the main object's travel across the faces' overlap, and a
+secondary in it is carried to the end of that travel. Every clause's comment says which.
 
 The left arm is generated from the right arm by the mirror through the plane x = 0
 (``mirror_left``), never fitted.
