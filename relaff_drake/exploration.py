@@ -210,10 +210,20 @@ def _init_worker(simulator: str, with_reach: bool) -> None:
     _worker_reach = load_reachable() if with_reach else None
 
 
+class EpisodeFailed(RuntimeError):
+    """A simulator error in one episode; the message names it so it can be reproduced alone."""
+
+
 def _run_one(args: tuple[int, int]) -> schema.ExplorationRow:
     seed, index = args
     ep = plan_episode(seed, index, _worker_reach)
-    return outcome_row(ep, _worker_sim(ep))
+    try:
+        return outcome_row(ep, _worker_sim(ep))
+    except (KeyboardInterrupt, UserError):
+        raise
+    except Exception as e:  # noqa: BLE001 - re-raised with the episode named
+        raise EpisodeFailed(f"episode {index} of seed {seed} ({ep.action} on {ep.scene.object('o1').model} "
+                            f"and {ep.scene.object('o2').model}): {type(e).__name__}: {e}") from e
 
 
 def load_reachable():

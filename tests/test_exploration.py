@@ -61,3 +61,17 @@ def test_workers_give_the_same_file(tmp_path):
                  "--no-progress", "--workers", "2"]) == 0
     assert one.read_text() == two.read_text()
     assert [r.episode for r in read_exploration_csv(two)] == list(range(12))
+
+
+def test_a_simulator_error_names_the_episode_and_keeps_the_rows(tmp_path, monkeypatch, capsys):
+    def broken(ep):
+        if ep.index == 4:
+            raise ValueError("contact solver diverged")
+        return ex.kinematic_episode(ep)
+
+    monkeypatch.setattr(ex, "load_simulator", lambda name: broken)
+    out = tmp_path / "e.csv"
+    assert main(["explore", "--actions", "8", "--out", str(out), "--simulator", "kinematic", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "episode 4 of seed 0" in err and "ValueError: contact solver diverged" in err and "--resume" in err
+    assert [r.episode for r in read_exploration_csv(out)] == [0, 1, 2, 3]

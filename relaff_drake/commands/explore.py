@@ -23,7 +23,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from relaff_drake.exploration import run_exploration
+    from relaff_drake.exploration import EpisodeFailed, run_exploration
 
     t0 = time.perf_counter()
     try:
@@ -32,6 +32,8 @@ def run(args) -> int:
     except KeyboardInterrupt:
         raise UserError(f"interrupted; the finished rows are in {args.out}: continue with the same "
                         f"command and --resume") from None
+    except EpisodeFailed as e:
+        raise UserError(f"{e}; the finished rows are in {args.out} (--resume continues)") from None
     executed = sum(r.in_action_space for r in rows)
     seen = sum(r.observed() is not None for r in rows)
     print(f"{len(rows)} exploratory actions in {args.out} ({executed} in the action space, {seen} fully "
