@@ -6,7 +6,8 @@
          +------------------------------- desired_state --------------------------------- ActionExecutor
 
 Every system is named (``station``, ``stereo_perception`` / ``true_perception``, ``perception_faults``,
-``affordance_state_estimator``, ``affordance_planner``, ``action_executor``). The estimator and the
+``affordance_state_estimator``, ``affordance_planner``, ``action_executor``, and with Meshcat
+``belief_visualizer``: a ball over each believed object centre). The estimator and the
 planner never read the simulator's state: only perception does (through the cameras, or the true
 poses for the ``truth`` ablation), and only this module's harness reads ground truth, to report.
 
@@ -45,6 +46,9 @@ CAMERA_W = (0.75, 1.25, 0.75)
 CAMERA_TARGET_W = (0.0, 0.25, 0.1)
 # Tells the episode's friction-fault generator apart from its other streams of the same seed.
 FRICTION_STREAM = 7001
+# The belief is drawn as a pin topped by a ball this big this far above the table at each believed centre.
+BELIEF_BALL_M = 0.012
+BELIEF_BALL_HEIGHT_CM = 16.0
 
 
 @dataclass(frozen=True)
@@ -199,6 +203,45 @@ def _make_perception_faults(noise_cm: float, missed: float, seed: int):
     return PerceptionFaults()
 
 
+def _make_belief_visualizer(meshcat, colours: dict, period_s: float = 0.1):
+    """BeliefVisualizer: a pin with a ball in each object's colour standing where the robot believes
+    the object's centre is (Meshcat path /belief/<id>), live and in the recording. It only draws."""
+    from pydrake.common.value import Value
+    from pydrake.geometry import Cylinder, Rgba, Sphere
+    from pydrake.math import RigidTransform
+    from pydrake.systems.framework import LeafSystem
+
+    from relaff_drake.frames import table_to_world_point
+
+    class BeliefVisualizer(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.set_name("belief_visualizer")
+            self._belief = self.DeclareAbstractInputPort("belief", Value[object](None))
+            top = BELIEF_BALL_HEIGHT_CM / 100.0
+            for oid, rgb in colours.items():
+                # A pin from the table up to a ball: the frame /belief/<id> sits on the table.
+                meshcat.SetObject(f"/belief/{oid}/ball", Sphere(BELIEF_BALL_M), Rgba(*rgb, 0.8))
+                meshcat.SetTransform(f"/belief/{oid}/ball", RigidTransform([0.0, 0.0, top]))
+                meshcat.SetObject(f"/belief/{oid}/pin", Cylinder(0.002, top), Rgba(*rgb, 0.8))
+                meshcat.SetTransform(f"/belief/{oid}/pin", RigidTransform([0.0, 0.0, top / 2]))
+                meshcat.SetProperty(f"/belief/{oid}", "visible", False)
+            self.DeclarePeriodicPublishEvent(period_s, 0.0, self._publish)
+            self.DeclareForcedPublishEvent(self._publish)  # the last belief, drawn when the loop ends
+
+        def _publish(self, context):
+            belief = self._belief.Eval(context)
+            if belief is None:
+                return
+            t = context.get_time()
+            for oid, est in belief.objects.items():
+                p = table_to_world_point(est.mean[0], est.mean[1], 0.0)
+                meshcat.SetTransform(f"/belief/{oid}", RigidTransform(p), time_in_recording=t)
+                meshcat.SetProperty(f"/belief/{oid}", "visible", True, time_in_recording=t)
+
+    return BeliefVisualizer()
+
+
 # ---- the diagram ------------------------------------------------------------------------------------
 @dataclass
 class ClosedLoop:
@@ -266,6 +309,9 @@ def build_closed_loop(scene: Scene, goal, options: LoopOptions, meshcat=None) ->
     builder.Connect(station.GetOutputPort("robot.state"), executor.GetInputPort("robot_state"))
     builder.Connect(station.GetOutputPort("robot.hand_force"), executor.GetInputPort("hand_force"))
     builder.Connect(executor.GetOutputPort("desired_state"), station.GetInputPort("robot.desired_state"))
+    if meshcat is not None:
+        shown = builder.AddSystem(_make_belief_visualizer(meshcat, colours))
+        builder.Connect(estimator.GetOutputPort("belief"), shown.get_input_port())
     builder.ExportOutput(planner.GetOutputPort("report"), "planner.report")
     builder.ExportOutput(planner.GetOutputPort("done"), "planner.done")
     builder.ExportOutput(estimator.GetOutputPort("belief"), "estimator.belief")
@@ -373,6 +419,7 @@ def run_loop(scene: Scene, goal, options: LoopOptions = LoopOptions(), *, meshca
     t_end = START_TIME_S + TIME_PER_ACTION_S * (options.max_actions + 1)
     simulator.AdvanceTo(t_end)
     if meshcat is not None:
+        diagram.ForcedPublish(root)  # the final poses and belief, also into the recording
         meshcat.StopRecording()
         meshcat.PublishRecording()
         if record_html is not None:

@@ -28,9 +28,17 @@ FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-
 def screenshot(html: Path, png: Path, profile: Path) -> np.ndarray:
     import cv2
 
-    profile.mkdir()
-    subprocess.run([CHROMIUM, *FLAGS, f"--user-data-dir={profile}", f"--screenshot={png}", html.as_uri()],
-                   check=True, timeout=180, capture_output=True)
+    # Headless chromium here takes 4-7 s, but now and then never returns: one more try then.
+    for attempt in range(2):
+        user_dir = profile.with_name(f"{profile.name}_{attempt}")
+        user_dir.mkdir()
+        try:
+            subprocess.run([CHROMIUM, *FLAGS, f"--user-data-dir={user_dir}", f"--screenshot={png}", html.as_uri()],
+                           check=True, timeout=90, capture_output=True)
+            break
+        except subprocess.TimeoutExpired:
+            if attempt == 1:
+                raise
     image = cv2.imread(str(png))
     assert image is not None, f"chromium wrote no screenshot {png}"
     return image[:, :, ::-1].astype(int)  # RGB

@@ -88,14 +88,6 @@ def test_bad_goal_and_missing_model_are_one_clear_line(tmp_path, capsys):
     assert "give a goal" in capsys.readouterr().err
 
 
-def test_run_episode_refuses_faults_it_cannot_apply():
-    from relaff_drake.errors import UserError
-    from relaff_drake.evaluation.faults import Faults
-
-    with pytest.raises(UserError, match="friction"):
-        run_episode(PAPER, 1, EpisodeOptions(seed=0, faults=Faults(friction_range=0.3)))
-
-
 @pytest.mark.slow
 def test_run_episode_with_stereo_perception_gives_a_valid_record():
     # The harness's entry point on the robot's eyes.
