@@ -7,7 +7,7 @@
 
 Every system is named (``station``, ``stereo_perception`` / ``true_perception``, ``perception_faults``,
 ``affordance_state_estimator``, ``affordance_planner``, ``action_executor``, and with Meshcat
-``belief_visualizer``: a ball over each believed object centre). The estimator and the
+``belief_visualizer``: a pin in each object's colour at its believed centre). The estimator and the
 planner never read the simulator's state: only perception does (through the cameras, or the true
 poses for the ``truth`` ablation), and only this module's harness reads ground truth, to report.
 
