@@ -129,13 +129,13 @@ def add_robot_table_objects(plant, scene: Scene, friction_factors: dict[str, flo
     from pydrake.math import RigidTransform, RollPitchYaw
     from pydrake.multibody.parsing import Parser
 
+    check_friction_factors(scene, friction_factors)  # before anything is added to the plant
     parser = Parser(plant)
     package_map_add(parser)
     (robot,) = parser.AddModels(url=R.ROBOT_URL)
     (table,) = parser.AddModels(url=TABLE_URL)
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("top", table),
                      RigidTransform([0.0, 0.40, -TABLE_THICKNESS_CM / 200.0]))
-    check_friction_factors(scene, friction_factors)
     factors = friction_factors or {}
     objects = {}
     for o in scene.objects:

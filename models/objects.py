@@ -8,6 +8,7 @@ and substitutes the instance's colour, so several instances of one model can sha
 from __future__ import annotations
 
 import math
+import numbers
 import re
 from pathlib import Path
 
@@ -96,11 +97,12 @@ def friction_mu(factor: float) -> tuple[float, float]:
         ValueError: the factor is not a finite number in that interval.
     """
     top = max_friction_factor()
-    if not (isinstance(factor, (int, float)) and math.isfinite(factor) and 0.0 < factor < top):
+    if isinstance(factor, bool) or not (isinstance(factor, numbers.Real) and math.isfinite(factor)
+                                        and 0.0 < factor < top):
         raise ValueError(f"a friction factor must be a number in (0, {top:g}), got {factor!r}")
     out = []
     for t, o in zip(TABLE_MU, OBJECT_MU):
-        c = factor * combined_mu(t, o)
+        c = float(factor) * combined_mu(t, o)
         out.append(c * t / (2.0 * t - c))
     return out[0], out[1]
 

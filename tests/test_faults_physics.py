@@ -34,7 +34,7 @@ def test_friction_mu_scales_the_object_table_coefficient_by_the_factor(f):
     assert (mu[0] < OBJECT_MU[0]) == (f < 1)
 
 
-@pytest.mark.parametrize("bad", [0.0, -0.5, 2.0, 5.0, math.nan, math.inf, "0.7", None])
+@pytest.mark.parametrize("bad", [0.0, -0.5, 2.0, 5.0, math.nan, math.inf, "0.7", None, True])
 def test_friction_mu_refuses_factors_it_cannot_realise(bad):
     with pytest.raises(ValueError, match="friction factor must be a number in"):
         friction_mu(bad)
