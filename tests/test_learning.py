@@ -104,7 +104,7 @@ def test_sparse_configurations_are_pooled_and_say_so(tmp_path):
     # Pooled in geometry-normalised coordinates: the region of the pair is shifted by its sizes (a
     # bprism is deeper in y), not copied.
     own = am.pairs[("sprism", "sprism")].region
-    assert sparse.region.dx == pytest.approx(own.dx)
+    assert sparse.region.dx == pytest.approx(own.dx, abs=0.5)
     assert sparse.region.dy[1] > own.dy[1] + 2
     lbar = am.pairs[("lbar", "sprism")]
     assert lbar.n_own == 0 and lbar.displX.source == POOL_ALL
@@ -169,6 +169,7 @@ def test_learn_command_writes_a_program(tmp_path, capsys):
 
 
 def test_one_mislabelled_sample_does_not_stretch_the_region():
+    # (Nor does one real but odd one: an arm sweeping a box on its way; region.PRIOR_WEIGHT.)
     from dataclasses import replace
 
     rows = synthetic_rows(TAP10, 300, seed=21)

@@ -17,6 +17,9 @@ import numpy as np
 # total, so a single odd sample cannot define it.
 MIN_MOVED = 4
 MIN_ROWS = 8
+# Moving a face off the prior's costs this many correctly classified samples: one odd sample (an arm
+# sweeping a box on its way, a perception false positive) cannot move a face, two can.
+PRIOR_WEIGHT = 1.5
 
 
 @dataclass(frozen=True)
@@ -44,8 +47,8 @@ def learn_box(u: np.ndarray, v: np.ndarray, moved: np.ndarray, prior: Box) -> Bo
     """The box that classifies the samples best, found by coordinate ascent from the prior.
 
     Each face in turn moves to the candidate position (half-way between neighbouring samples, or
-    the prior's face) with the highest training accuracy, the others held; among equally good
-    positions the one nearest the prior's face wins, so where the data is silent the geometry
+    the prior's face) with the most samples classified right, less PRIOR_WEIGHT if it leaves the
+    prior's face, the others held; among equally good positions the one nearest the prior's face wins, so where the data is silent the geometry
     stands, and where samples constrain a face it sits half-way between the last moved and the
     first still sample (maximum margin). Maximising accuracy rather than wrapping every moved
     sample keeps one mislabelled sample (perception noise above the moved threshold) from
@@ -87,8 +90,9 @@ def learn_box(u: np.ndarray, v: np.ndarray, moved: np.ndarray, prior: Box) -> Bo
             else:
                 c = c[c > faces[lo]]
                 ins = base[:, None] & (x[:, None] < c[None, :])
-            acc = (ins == moved[:, None]).mean(axis=0)
-            best = np.flatnonzero(acc >= acc.max() - 1e-12)
+            # Samples classified right, less the price of leaving the prior's face.
+            score = (ins == moved[:, None]).sum(axis=0) - PRIOR_WEIGHT * (c != prior_faces[k])
+            best = np.flatnonzero(score >= score.max() - 1e-9)
             pick = c[best[np.argmin(np.abs(c[best] - prior_faces[k]))]]
             if pick != faces[k]:
                 faces[k] = float(pick)
