@@ -115,6 +115,7 @@ class Env:
     value: np.ndarray  # (V, n) state values at the current time
     defined: np.ndarray  # (V, n)
     ev: dict  # evidence key -> value (float or symbol code)
+    act: np.ndarray | None = None  # (free positions, n) a template plan's per-particle action arguments
 
 
 @dataclass
@@ -179,7 +180,7 @@ class Compiler:
     """Builds one plan. ctx: 'prior' | 'step' | 'eval'."""
 
     def __init__(self, eng: "VectorEngine", ctx: str, action=None, time0: bool = False, ev_keys=frozenset(),
-                 full_rows=frozenset()):
+                 full_rows=frozenset(), template=None):
         self.eng, self.an, self.ctx = eng, eng.an, ctx
         self.full_rows = full_rows  # state rows defined in every particle: their masks are None
         self.action, self.time0 = action, time0 or ctx == "prior"
@@ -197,6 +198,29 @@ class Compiler:
         self.cse: dict = {}  # (f, kind, support, inputs) -> register
         self.neg: dict = {}  # register of "not x" -> register of x
         self.filtered: dict = {}  # id(clause list) -> (the list, its clauses that the action allows)
+        self.eqc: dict = {}  # mask register of "x == constant" -> (register of x, constant's code)
+        if template is not None:
+            self.action = self.template_action(template)
+
+    def template_action(self, template):
+        """The action term of a template plan: its free arguments are registers loaded from Env.act
+        (row j of it for the j-th free position), so clauses on e.g. action(tap(M, right, 10))
+        become masks. template: (functor, (('c', term) | ('r', kind, support), ...))."""
+        functor, spec = template
+        args, j = [], 0
+        for part in spec:
+            if part[0] == "c":
+                args.append(part[1])
+                continue
+            r = self.reg(part[1], part[2])
+            ri, row = r.i, j
+
+            def op(R, E, ri=ri, row=row):
+                R[ri] = E.act[row]
+            self.emit(op)
+            args.append(r)
+            j += 1
+        return Struct(functor, tuple(args))
 
     # ---- registers and ops ------------------------------------------------------------------------
     def reg(self, kind, support=None) -> Reg:
@@ -281,7 +305,12 @@ class Compiler:
         if a is None or b is None:
             return False
         la, lb = self._lits(a), self._lits(b)
-        return any((r, not pol) in lb for r, pol in la)
+        if any((r, not pol) in lb for r, pol in la):
+            return True
+        # x == c1 and x == c2 with c1 != c2 (a template's arm = left vs arm = right)
+        ea = {self.eqc[r] for r, pol in la if pol and r in self.eqc}
+        return any(self.eqc[r][0] == x and self.eqc[r][1] != c for r, pol in lb if pol and r in self.eqc
+                   for x, c in ea)
 
     def m_or(self, ms):
         ms = [m for m in ms if m is not False]
@@ -318,10 +347,17 @@ class Compiler:
                 return False
             return self.fn(np.equal, [x, y], "bool")
         if x.kind == "num":
-            return self.fn(np.equal, [x, float(y.value)], "bool") if isinstance(y, Num) else False
+            if not isinstance(y, Num) or (x.support is not None and not any(_same(y, v) for v in x.support)):
+                return False
+            return self._eq_const(x, float(y.value))
         if x.support is not None and not any(_same(y, v) for v in x.support):
             return False
-        return self.fn(np.equal, [x, float(self.eng.code(y))], "bool")
+        return self._eq_const(x, float(self.eng.code(y)))
+
+    def _eq_const(self, x, c):
+        o = self.fn(np.equal, [x, c], "bool")
+        self.eqc[o.i] = (x.i, c)
+        return o
 
     def conds_mask(self, m, conds):
         for x, y in conds:
@@ -1067,8 +1103,11 @@ class VectorEngine:
 
     name = "vectorized"
 
-    def __init__(self, program: Program, actions=(), registry=None):
+    def __init__(self, program: Program, actions=(), registry=None, templates: bool = True):
         self.program = program
+        # a step with several actions of one template (same functor and first argument, e.g. the
+        # taps of o1 with either arm and distance) runs one plan for all of them (see _templates)
+        self.templates = templates
         self.registry = registry if registry is not None else bi.REGISTRY
         self.an = analyse(program, self.registry)
         self.actions = [parse_single(a, "action") if isinstance(a, str) else a for a in actions]
@@ -1085,6 +1124,8 @@ class VectorEngine:
         self._prover = Prover(self.an, None)
         self.static_actions = ("action", 1) in self.an.static
         self._clause_actions: dict = {}
+        self._tmpl: tuple = (-1, {}, {})  # (len(actions) it was built for, action -> key, key -> values)
+        self._bad_templates: set = set()  # template keys whose plan could not be compiled
         self._plan_prior(frozenset())  # compile now: refusals and program errors surface at build
 
     # ---- symbols and state layout ----------------------------------------------------------------------
@@ -1155,6 +1196,12 @@ class VectorEngine:
             return plan
         version = self._version
         cp = Compiler(self, "step", action=self.actions[k], ev_keys=evk, full_rows=full)
+        plan = self._compile_step(cp, version)
+        self._plans[key] = plan
+        return plan
+
+    def _compile_step(self, cp, version):
+        """Every :t+1 clause compiled for the compiler's action (a ground term or a template's)."""
         tables: dict = {}
         for key_, cs in sorted(self.an.trans.items()):
             for rc, s, m in cp.clause_branches(cs, None):
@@ -1171,7 +1218,65 @@ class VectorEngine:
             else:
                 d, v = cp.m_or([m for _c, _s, m in pieces]), None
             writes.append(cp.state_writes("c", g, d, v))
-        plan = Plan(cp.ops, cp.nreg, writes, logw=cp.logw, version=version)
+        return Plan(cp.ops, cp.nreg, writes, logw=cp.logw, version=version)
+
+    def _templates(self):
+        """Action templates: actions with the same functor, arity and first argument (the main
+        object) whose other arguments are atoms or numbers form one template when they differ; its
+        plan takes those arguments per particle (registers with the finite support of the values the
+        members use). Returns (action index -> template key, key -> (template, values)), where
+        values is a float (free positions, n actions) table of each member's arguments (symbols as
+        codes; NaN for non-members). Rebuilt when actions are added."""
+        if self._tmpl[0] == len(self.actions):
+            return self._tmpl[1], self._tmpl[2]
+        members: dict = {}
+        for k, t in enumerate(self.actions):
+            if not isinstance(t, Struct) or len(t.args) < 2:
+                continue
+            shape = tuple("a" if isinstance(a, Atom) else "n" if isinstance(a, Num) else a for a in t.args[1:])
+            members.setdefault((t.functor, t.args[0], shape), []).append(k)
+        of, specs = {}, {}
+        for key, ks in members.items():
+            functor, first, _shape = key
+            spec, rows = [("c", first)], []
+            for j in range(1, len(self.actions[ks[0]].args)):
+                vals = list(dict.fromkeys(self.actions[k].args[j] for k in ks))
+                if len(vals) == 1:
+                    spec.append(("c", vals[0]))
+                    continue
+                kind = "num" if isinstance(vals[0], Num) else "sym"
+                spec.append(("r", kind, tuple(vals)))
+                rows.append(j)
+            if not rows:
+                continue  # one member, or members that differ only in compound arguments
+            values = np.full((len(rows), len(self.actions)), np.nan)
+            for r, j in enumerate(rows):
+                for k in ks:
+                    a = self.actions[k].args[j]
+                    values[r, k] = float(a.value) if isinstance(a, Num) else float(self.code(a))
+            tkey = (functor, tuple(spec))
+            specs[tkey] = values
+            for k in ks:
+                of[k] = tkey
+        self._tmpl = (len(self.actions), of, specs)
+        return of, specs
+
+    def _plan_template(self, tkey, evk, full=frozenset()):
+        """The step plan of an action template (None if it cannot be compiled: the group's actions
+        then run their own plans, which report any error of the program themselves)."""
+        if tkey in self._bad_templates:
+            return None
+        key = ("tstep", tkey, evk, full)
+        plan = self._plans.get(key)
+        if plan is not None and plan.version == self._version:
+            return plan
+        version = self._version
+        try:
+            cp = Compiler(self, "step", ev_keys=evk, full_rows=full, template=tkey)
+            plan = self._compile_step(cp, version)
+        except DCError:  # VectorizeError is a DCError
+            self._bad_templates.add(tkey)
+            return None
         self._plans[key] = plan
         return plan
 
@@ -1300,19 +1405,21 @@ class VectorEngine:
         else:
             # sort the particles by action once so that each action's group is a contiguous slice
             # (views, not copies); undo the permutation at the end
-            order = np.argsort(acts.astype(np.int32), kind="stable")
-            sorted_acts = acts[order]
-            bounds = np.concatenate(([0], np.flatnonzero(np.diff(sorted_acts)) + 1, [n]))
             full = self._full_rows(ps)
-            plans = {int(sorted_acts[lo]): self._plan_step(int(sorted_acts[lo]), evk, full) for lo in bounds[:-1]}
+            unit, plans = self._step_units(acts, evk, full)
+            order = np.argsort(unit[acts], kind="stable")
+            sorted_acts = acts[order]
+            sorted_units = unit[sorted_acts]
+            bounds = np.concatenate(([0], np.flatnonzero(np.diff(sorted_units)) + 1, [n]))
             pv, pd = ps.value[:, order], ps.defined[:, order]
             sv, sd = self._new_state(ps, pv, pd)
             slw = np.zeros(n)
             for lo, hi in zip(bounds[:-1], bounds[1:]):
-                plan = plans[int(sorted_acts[lo])]
+                plan, values = plans[int(sorted_units[lo])]
                 for sl in _chunks(int(lo), int(hi)):
                     m = sl.stop - sl.start
-                    R = plan.run(Env(m, rng, pv[:, sl], pd[:, sl], evv))
+                    act = None if values is None else values[:, sorted_acts[sl]]
+                    R = plan.run(Env(m, rng, pv[:, sl], pd[:, sl], evv, act))
                     self._write(plan, R, sv, sd, sl)
                     slw[sl] = self._logw(plan, R, m)
             inv = np.empty(n, np.intp)
@@ -1326,6 +1433,33 @@ class VectorEngine:
             else:
                 logw[~defined[row]] = -np.inf
         return ParticleSet(ps.t + 1, value, defined, logw)
+
+    def _step_units(self, acts, evk, full):
+        """How a mixed step runs: unit[a] is the plan run of action a (one per template that two or
+        more of the step's actions share, else one per action), plans[u] = (plan, per-action
+        argument table or None). Steps with evidence keep one plan per action."""
+        present = np.flatnonzero(np.bincount(acts, minlength=len(self.actions)))
+        of, specs = self._templates() if self.templates and not evk else ({}, {})
+        count: dict = {}
+        for a in present.tolist():
+            if a in of:
+                count[of[a]] = count.get(of[a], 0) + 1
+        unit = np.zeros(len(self.actions), np.intp)
+        plans, ids = [], {}
+        for a in present.tolist():
+            tkey = of.get(a)
+            if tkey is not None and count[tkey] > 1:
+                if tkey not in ids:
+                    tplan = self._plan_template(tkey, evk, full)
+                    ids[tkey] = None if tplan is None else len(plans)
+                    if tplan is not None:
+                        plans.append((tplan, specs[tkey]))
+                if ids[tkey] is not None:
+                    unit[a] = ids[tkey]
+                    continue
+            unit[a] = len(plans)
+            plans.append((self._plan_step(a, evk, full), None))
+        return unit, plans
 
     def _eval(self, ps, what, text, build, rng, evidence):
         evd = {k: v for k, v in normalise_evidence(evidence).items()
