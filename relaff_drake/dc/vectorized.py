@@ -155,7 +155,9 @@ class ParticleSet:
 
     def take(self, idx) -> "ParticleSet":
         """The particles at ``idx`` (e.g. resampling indices)."""
-        return ParticleSet(self.t, self.value[:, idx], self.defined[:, idx], self.log_weights[idx])
+        # np.take along an axis is about twice as fast as fancy indexing value[:, idx]
+        return ParticleSet(self.t, np.take(self.value, idx, axis=1), np.take(self.defined, idx, axis=1),
+                           self.log_weights[idx])
 
     def weights(self) -> np.ndarray:
         """Normalised weights (sum 1)."""
@@ -1124,7 +1126,7 @@ class VectorEngine:
         self._prover = Prover(self.an, None)
         self.static_actions = ("action", 1) in self.an.static
         self._clause_actions: dict = {}
-        self._tmpl: tuple = (-1, {}, {})  # (len(actions) it was built for, action -> key, key -> values)
+        self._tmpl: tuple = (-1, {}, [])  # (len(actions) it was built for, action -> template id, templates)
         self._bad_templates: set = set()  # template keys whose plan could not be compiled
         self._plan_prior(frozenset())  # compile now: refusals and program errors surface at build
 
@@ -1224,9 +1226,10 @@ class VectorEngine:
         """Action templates: actions with the same functor, arity and first argument (the main
         object) whose other arguments are atoms or numbers form one template when they differ; its
         plan takes those arguments per particle (registers with the finite support of the values the
-        members use). Returns (action index -> template key, key -> (template, values)), where
+        members use). Returns (action index -> template id, [(template key, values)] by id), where
         values is a float (free positions, n actions) table of each member's arguments (symbols as
-        codes; NaN for non-members). Rebuilt when actions are added."""
+        codes; NaN for non-members). Rebuilt when actions are added (plans are cached per build and
+        id, so a step never hashes the nested key)."""
         if self._tmpl[0] == len(self.actions):
             return self._tmpl[1], self._tmpl[2]
         members: dict = {}
@@ -1235,7 +1238,7 @@ class VectorEngine:
                 continue
             shape = tuple("a" if isinstance(a, Atom) else "n" if isinstance(a, Num) else a for a in t.args[1:])
             members.setdefault((t.functor, t.args[0], shape), []).append(k)
-        of, specs = {}, {}
+        of, specs = {}, []
         for key, ks in members.items():
             functor, first, _shape = key
             spec, rows = [("c", first)], []
@@ -1254,28 +1257,28 @@ class VectorEngine:
                 for k in ks:
                     a = self.actions[k].args[j]
                     values[r, k] = float(a.value) if isinstance(a, Num) else float(self.code(a))
-            tkey = (functor, tuple(spec))
-            specs[tkey] = values
             for k in ks:
-                of[k] = tkey
+                of[k] = len(specs)
+            specs.append(((functor, tuple(spec)), values))
         self._tmpl = (len(self.actions), of, specs)
         return of, specs
 
-    def _plan_template(self, tkey, evk, full=frozenset()):
-        """The step plan of an action template (None if it cannot be compiled: the group's actions
+    def _plan_template(self, tid, evk, full=frozenset()):
+        """The step plan of template ``tid`` (None if it cannot be compiled: the group's actions
         then run their own plans, which report any error of the program themselves)."""
-        if tkey in self._bad_templates:
+        gen, _of, specs = self._tmpl
+        if (gen, tid) in self._bad_templates:
             return None
-        key = ("tstep", tkey, evk, full)
+        key = ("tstep", gen, tid, evk, full)
         plan = self._plans.get(key)
         if plan is not None and plan.version == self._version:
             return plan
         version = self._version
         try:
-            cp = Compiler(self, "step", ev_keys=evk, full_rows=full, template=tkey)
+            cp = Compiler(self, "step", ev_keys=evk, full_rows=full, template=specs[tid][0])
             plan = self._compile_step(cp, version)
         except DCError:  # VectorizeError is a DCError
-            self._bad_templates.add(tkey)
+            self._bad_templates.add((gen, tid))
             return None
         self._plans[key] = plan
         return plan
@@ -1407,11 +1410,12 @@ class VectorEngine:
             # (views, not copies); undo the permutation at the end
             full = self._full_rows(ps)
             unit, plans = self._step_units(acts, evk, full)
-            order = np.argsort(unit[acts], kind="stable")
+            # a stable sort of 16-bit keys is a radix sort (10x faster than on int32 / intp keys)
+            order = np.argsort(unit[acts].astype(np.int16 if len(plans) < 2 ** 15 else np.int32), kind="stable")
             sorted_acts = acts[order]
             sorted_units = unit[sorted_acts]
             bounds = np.concatenate(([0], np.flatnonzero(np.diff(sorted_units)) + 1, [n]))
-            pv, pd = ps.value[:, order], ps.defined[:, order]
+            pv, pd = np.take(ps.value, order, axis=1), np.take(ps.defined, order, axis=1)
             sv, sd = self._new_state(ps, pv, pd)
             slw = np.zeros(n)
             for lo, hi in zip(bounds[:-1], bounds[1:]):
@@ -1424,7 +1428,7 @@ class VectorEngine:
                     slw[sl] = self._logw(plan, R, m)
             inv = np.empty(n, np.intp)
             inv[order] = np.arange(n)
-            value, defined = sv[:, inv], sd[:, inv]
+            value, defined = np.take(sv, inv, axis=1), np.take(sd, inv, axis=1)
             logw = ps.log_weights + slw[inv]
         for k in evd:
             row = self.state_index.get(k)
@@ -1439,7 +1443,7 @@ class VectorEngine:
         more of the step's actions share, else one per action), plans[u] = (plan, per-action
         argument table or None). Steps with evidence keep one plan per action."""
         present = np.flatnonzero(np.bincount(acts, minlength=len(self.actions)))
-        of, specs = self._templates() if self.templates and not evk else ({}, {})
+        of, specs = self._templates() if self.templates and not evk else ({}, [])
         count: dict = {}
         for a in present.tolist():
             if a in of:
@@ -1447,15 +1451,15 @@ class VectorEngine:
         unit = np.zeros(len(self.actions), np.intp)
         plans, ids = [], {}
         for a in present.tolist():
-            tkey = of.get(a)
-            if tkey is not None and count[tkey] > 1:
-                if tkey not in ids:
-                    tplan = self._plan_template(tkey, evk, full)
-                    ids[tkey] = None if tplan is None else len(plans)
+            tid = of.get(a)
+            if tid is not None and count[tid] > 1:
+                if tid not in ids:
+                    tplan = self._plan_template(tid, evk, full)
+                    ids[tid] = None if tplan is None else len(plans)
                     if tplan is not None:
-                        plans.append((tplan, specs[tkey]))
-                if ids[tkey] is not None:
-                    unit[a] = ids[tkey]
+                        plans.append((tplan, specs[tid][1]))
+                if ids[tid] is not None:
+                    unit[a] = ids[tid]
                     continue
             unit[a] = len(plans)
             plans.append((self._plan_step(a, evk, full), None))
