@@ -1558,10 +1558,17 @@ class VectorEngine:
             cols = terms
         mat = np.zeros((len(cols), ps.n), bool)  # filled by contiguous rows, returned as its (N, n) transpose
         by = {g: m for g, m in plan.result}
+        rows: dict = {}  # mask register (None: every particle) -> the columns it fills (e.g. both distances)
         for j, g in enumerate(cols):
-            if g in by:
-                for sl, m, R in runs:
-                    mat[j, sl] = _mask(by[g], R, m)
+            m = by.get(g, False)
+            if m is not False:
+                rows.setdefault(None if m is None else m.i, []).append(j)
+        for mi, js in rows.items():
+            if mi is None:
+                mat[js] = True
+                continue
+            for sl, _m, R in runs:
+                mat[js, sl] = R[mi]  # broadcasts one mask into all its columns at once
         return [str(g) for g in cols], mat.T
 
     def get(self, ps: ParticleSet, name):
