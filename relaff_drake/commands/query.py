@@ -40,7 +40,40 @@ def load_program(args):
     return program
 
 
-def make_engine(program, kind: str, actions=()):
+def registry_for(program, texts=()):
+    """The built-ins for ``program``: the default ones, plus ``reachable/4`` (the IK maps' action
+    spaces, as ``relaff plan`` uses them) when the program or a query/evidence text calls it and the
+    program does not define it. The planning package (and the maps) are imported only then.
+
+    Args:
+        program: the parsed program.
+        texts: query / evidence bodies given on the command line.
+    Returns:
+        A PredicateRegistry.
+    """
+    from relaff_drake.dc import REGISTRY
+    from relaff_drake.dc.check import walk
+    from relaff_drake.dc.parser import parse_term
+    from relaff_drake.dc.terms import Struct
+
+    if any(c.key == ("reachable", 4) for c in program.clauses):
+        return REGISTRY
+    bodies = [g for c in program.clauses for g in c.body]
+    for text in texts:
+        try:
+            bodies.extend(parse_term(text, "query"))
+        except Exception:  # noqa: BLE001 -- a bad text is reported by the query itself
+            continue
+    uses = any(isinstance(t, Struct) and t.functor == "reachable" and len(t.args) == 4
+               for g in bodies for _k, t, _time, _n in walk(g))
+    if not uses:
+        return REGISTRY
+    from planning.domain import planning_registry
+
+    return planning_registry()
+
+
+def make_engine(program, kind: str, actions=(), registry=None):
     """The requested engine; a program the vectorised engine refuses runs on the reference engine
     with a warning (never a silently different answer)."""
     import sys
@@ -49,11 +82,11 @@ def make_engine(program, kind: str, actions=()):
 
     if kind == "vectorized":
         try:
-            return VectorEngine(program, actions=actions)
+            return VectorEngine(program, actions=actions, registry=registry)
         except VectorizeError as e:
             print(f"warning: the vectorised engine cannot run this program ({e}); using the reference engine",
                   file=sys.stderr)
-    return ReferenceEngine(program)
+    return ReferenceEngine(program, registry=registry)
 
 
 def run_with_fallback(fn, engine, program):
@@ -70,7 +103,7 @@ def run_with_fallback(fn, engine, program):
             raise
         print(f"warning: the vectorised engine cannot run this query ({e}); using the reference engine",
               file=sys.stderr)
-        ref = ReferenceEngine(program)
+        ref = ReferenceEngine(program, registry=engine.registry)
         return fn(ref), ref
 
 
@@ -90,7 +123,8 @@ def run(args) -> int:
     from relaff_drake.dc.query import estimate
 
     program = load_program(args)
-    engine = make_engine(program, args.engine)
+    engine = make_engine(program, args.engine,
+                         registry=registry_for(program, [args.query or args.expect or "true", *args.evidence]))
     if args.query is not None:
         (p, ess), engine = run_with_fallback(
             lambda e: estimate(e, args.query, args.evidence, n=args.samples, seed=args.seed), engine, program)

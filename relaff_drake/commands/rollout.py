@@ -3,7 +3,8 @@ probability of a body at the final time (``:t`` in the body means that time)."""
 
 from __future__ import annotations
 
-from relaff_drake.commands.query import add_common, load_program, make_engine, print_result, run_with_fallback
+from relaff_drake.commands.query import (add_common, load_program, make_engine, print_result, registry_for,
+                                         run_with_fallback)
 from relaff_drake.errors import UserError
 
 
@@ -67,7 +68,7 @@ def run(args) -> int:
 
     program = load_program(args)
     actions = check_actions(program, args.action)
-    engine = make_engine(program, args.engine, actions=actions)
+    engine = make_engine(program, args.engine, actions=actions, registry=registry_for(program, [args.query, *args.evidence]))
     (p, ess), engine = run_with_fallback(
         lambda e: estimate(e, args.query, args.evidence, n=args.samples, seed=args.seed, actions=actions),
         engine, program)
