@@ -72,14 +72,23 @@ class PlanResult:
                 "seconds": round(self.seconds, 6)}
 
 
-def uniform_choice(mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def row_counts(mask: np.ndarray) -> np.ndarray:
+    """The number of True entries in each row of a bool matrix (n, K)."""
+    t = mask.T
+    if mask.shape[1] < 256 and t.flags.c_contiguous:
+        # the engine's matrix is the transpose of a (K, n) array: K row additions of bytes
+        return t.view(np.uint8).sum(axis=0, dtype=np.uint8).astype(np.intp)
+    return np.count_nonzero(mask, axis=1)
+
+
+def uniform_choice(mask: np.ndarray, rng: np.random.Generator, counts: np.ndarray | None = None) -> np.ndarray:
     """For each row of a bool matrix (n, K) with at least one True, a column index drawn uniformly
-    among its True entries."""
+    among its True entries (``counts``: its row_counts, if known)."""
     n, k = mask.shape
-    counts = mask.sum(axis=1)
-    cols = np.flatnonzero(mask) % k  # the True columns, row after row
-    start = np.cumsum(counts) - counts  # where each row's entries begin in ``cols``
-    return cols[start + (rng.random(n) * counts).astype(np.intp)]
+    counts = row_counts(mask) if counts is None else counts
+    flat = np.flatnonzero(np.ascontiguousarray(mask))  # the True entries, row after row
+    start = np.cumsum(counts) - counts  # where each row's entries begin in ``flat``
+    return flat[start + (rng.random(n) * counts).astype(np.intp)] % k
 
 
 def start_particles(domain: Domain, start: ParticleSet | None, rng: np.random.Generator) -> ParticleSet:
@@ -151,14 +160,15 @@ def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DE
             cols = first_cols[live]
         else:
             _names, app = eng.applicable(ps, domain.applicable_pattern, rng, actions=domain.action_terms)
-            stuck = ~app.any(axis=1)
+            counts = row_counts(app)
+            stuck = counts == 0
             if stuck.any():  # nothing can change any more: -1 for every remaining step
                 ret[live[stuck]] -= horizon - 1 - t
                 ps, live = _keep(ps, live, ~stuck)
-                app = app[~stuck]
+                app, counts = app[~stuck], counts[~stuck]
                 if live.size == 0:
                     break
-            cols = uniform_choice(app, rng)
+            cols = uniform_choice(app, rng, counts)
         ps = eng.step(ps, domain.action_index[cols], rng)
 
     ret, reached = ret.reshape(first.size, episodes), reached.reshape(first.size, episodes)

@@ -209,3 +209,18 @@ def test_action_spaces_lookup_agrees_with_the_ik_reachability():
     for xs, ys in ((x, y), (x, y), (x2, y2), (x, y)):
         for arm, kind in spaces.tables:
             assert (builtin(arm, kind, xs, ys) == spaces(arm, kind, xs, ys)).all()
+
+
+def test_uniform_choice_picks_the_drawn_true_column_in_either_layout():
+    # the r-th True column of each row, r = floor(u * count), for C-ordered and transposed matrices
+    from planning.planner import row_counts
+
+    rng = np.random.default_rng(3)
+    for k in (1, 7, 60, 300):
+        mask = rng.random((500, k)) < 0.3
+        mask[np.arange(500), rng.integers(0, k, 500)] = True
+        u = np.random.default_rng(9).random(500)
+        want = [np.flatnonzero(row)[int(x * row.sum())] for row, x in zip(mask, u)]
+        for m in (mask, np.ascontiguousarray(mask.T).T):
+            assert row_counts(m).tolist() == mask.sum(axis=1).tolist()
+            assert uniform_choice(m, np.random.default_rng(9)).tolist() == want
