@@ -941,7 +941,7 @@ class Compiler:
                 R[oi] = bi.sample_numeric(name, ps, E.rng, E.n)
                 return
             # draw only for the particles where this clause applies (values elsewhere are unused)
-            idx = np.flatnonzero(np.broadcast_to(R[mi], (E.n,)))
+            idx = np.flatnonzero(_full(R[mi], E.n))
             out = np.zeros(E.n)
             if idx.size == E.n:
                 out = bi.sample_numeric(name, ps, E.rng, E.n)
@@ -966,12 +966,12 @@ class Compiler:
         mi = mask.i if isinstance(mask, Reg) else None
 
         def op(R, E):
-            sel = None if mi is None else np.broadcast_to(R[mi], (E.n,))
+            sel = None if mi is None else _full(R[mi], E.n)
             if sel is not None and not sel.any():
                 return
             ps = list(pbase)
             for j, i in pregs:
-                x = np.broadcast_to(R[i], (E.n,))
+                x = _full(R[i], E.n)
                 ps[j] = x if sel is None else x[sel]
             check(ps)
         self.emit(op)
@@ -1589,4 +1589,9 @@ def _mask(m, R, n):
         return np.ones(n, bool)
     if m is False:
         return np.zeros(n, bool)
-    return np.broadcast_to(R[m.i], (n,)).copy()
+    return _full(R[m.i], n).copy()
+
+
+def _full(x, n):
+    """x as an (n,) array: registers nearly always are one (np.broadcast_to costs ~3 us a call)."""
+    return x if getattr(x, "shape", None) == (n,) else np.broadcast_to(x, (n,))
