@@ -261,3 +261,24 @@ def test_physics_episode_goes_on_after_an_action_that_moved_nothing():
             if max(np.hypot(truths[i + 1][k][0] - truths[i][k][0], truths[i + 1][k][1] - truths[i][k][1])
                    for k in truths[i]) < 0.5]
     assert idle and idle[0] + 1 < len(rec["actions"]), (rec["actions"], truths)
+
+
+def test_executor_reports_a_perturbed_action_it_cannot_reach_and_holds(skills):
+    from pydrake.systems.analysis import Simulator
+
+    from planning.action_executor import ActionCommand, ActionExecutor
+
+    ex = ActionExecutor(skills, action_noise_cm=2.0, seed=3)
+    sim = Simulator(ex)
+    ctx = sim.get_mutable_context()
+    ex.GetInputPort("robot_state").FixValue(ctx, np.concatenate([skills.q_home, np.zeros(14)]))
+    ex.GetInputPort("hand_force").FixValue(ctx, np.zeros(2))
+    # The table's far corner: outside the right arm's action space, noise or not.
+    ex.GetInputPort("command").FixValue(ctx, ActionCommand(parse_action("tap(o1,right,10)"),
+                                                           M.ObjectBelief(45.0, 70.0, 0.0, SPRISM), 1))
+    sim.AdvanceTo(0.05)
+    st = ex.GetOutputPort("status").Eval(ctx)
+    assert st.phase == "unreachable" and st.finished
+    assert "outside the right arm's action space" in st.notes[0]  # the reason first (relaff act prints it)
+    assert st.notes[1].startswith("action noise 2 cm: right start (")
+    np.testing.assert_allclose(ex.GetOutputPort("desired_state").Eval(ctx)[:14], skills.q_home)
