@@ -137,3 +137,8 @@ def run_episode(scene: Scene, goal, options, *, model: str | Path | None = None,
             "plan_seconds": plan_seconds, "motor_ok_steps": [True] * len(actions),
             "perception_ok_steps": perception_steps, "steps": steps, "stop_reason": reason,
             "final": {oid: [round(x, 3), round(y, 3)] for oid, (x, y) in coordinates(domain, truth).items()}}
+
+
+# The harness refuses other faults before running anything (relaff_drake/evaluation/loops.py): the
+# model world has no physics for friction or action noise to act on.
+run_episode.supported_faults = {"perception_noise_cm", "missed_detection"}

@@ -49,3 +49,14 @@ def test_physics_loop_runs_through_the_harness(small_list, tmp_path):
                         workers=1, progress=False)
     assert recs[0]["status"] == "ok", recs[0]["error"]
     assert len(recs[0]["plan_seconds"]) >= 1
+
+
+def test_model_world_refuses_physics_faults_before_running():
+    from planning.model_world import run_episode
+    from relaff_drake.errors import UserError
+    from relaff_drake.evaluation.faults import parse_faults
+    from relaff_drake.evaluation.loops import check_faults
+
+    check_faults(run_episode, parse_faults("perception-noise=1,missed-detection=0.1"))
+    with pytest.raises(UserError, match="does not apply friction_range"):
+        check_faults(run_episode, parse_faults("friction=±0.3"))
