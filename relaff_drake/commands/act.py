@@ -34,6 +34,7 @@ def _table(outcome) -> str:
 
 def run(args) -> int:
     from relaff_drake.actions import parse_action
+    from relaff_drake.commands._meshcat import open_meshcat, serve_until_interrupted
     from relaff_drake.errors import UserError
     from relaff_drake.scene import load_scene
 
@@ -45,15 +46,10 @@ def run(args) -> int:
     from diagrams.run_action import check_reachable, simulate_action
 
     check_reachable(scene, action)  # refuse before building anything
-    meshcat = None
-    if args.meshcat or args.record:
-        from pydrake.geometry import Meshcat
-
-        meshcat = Meshcat()
+    meshcat = open_meshcat(args.meshcat, args.record)
+    if meshcat is not None:
         # Look at the table from above the robot's right shoulder (world: m).
         meshcat.SetCameraPose(camera_in_world=[0.7, -0.4, 0.8], target_in_world=[0.0, 0.35, 0.0])
-        if args.meshcat:
-            print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
     outcome = simulate_action(scene, action, meshcat=meshcat, record_html=args.record, check_reach=False)
     if args.json:
         print(json.dumps(outcome.to_dict(), indent=2))
@@ -62,12 +58,5 @@ def run(args) -> int:
     if args.record:
         print(f"wrote {args.record}", file=sys.stderr)
     if args.meshcat:
-        import time
-
-        print("serving Meshcat; Ctrl-C to stop", file=sys.stderr)
-        try:
-            while True:
-                time.sleep(1.0)
-        except KeyboardInterrupt:  # the way to stop serving: not an error
-            pass
+        serve_until_interrupted()
     return 0

@@ -4,7 +4,6 @@ Meshcat URL to watch it live, every step, and saves a standalone replay to the f
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 DEMO_SCENE = Path(__file__).resolve().parents[2] / "models" / "scenes" / "demo.json"
@@ -34,6 +33,7 @@ def run(args) -> int:
 
     from diagrams.closed_loop import LoopOptions, run_loop
     from planning.domain import model_path
+    from relaff_drake.commands._meshcat import serve_until_interrupted
 
     model_path(args.model)
     record = Path(args.record).resolve()
@@ -45,12 +45,5 @@ def run(args) -> int:
     print(run_command.format_end(result))
     print(f"replay saved to {record} (open it in a browser; it works offline)")
     if args.serve:
-        import time
-
-        print("serving Meshcat; Ctrl-C to stop", file=sys.stderr)
-        try:
-            while True:
-                time.sleep(1.0)
-        except KeyboardInterrupt:  # the way to stop serving: not an error
-            pass
+        serve_until_interrupted()
     return 0

@@ -93,17 +93,12 @@ def run(args) -> int:
 
     from diagrams.closed_loop import LoopOptions, run_loop
     from planning.domain import model_path
+    from relaff_drake.commands._meshcat import open_meshcat, serve_until_interrupted
 
     model_path(args.model)  # a missing model is one clear line before anything is built
     options = LoopOptions(perception=args.perception, max_actions=args.max_actions, episodes=args.episodes,
                           horizon=args.horizon, particles=args.particles, seed=args.seed, model=args.model)
-    meshcat = None
-    if args.meshcat or args.record:
-        from pydrake.geometry import Meshcat
-
-        meshcat = Meshcat()
-        if args.meshcat:
-            print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
+    meshcat = open_meshcat(args.meshcat, args.record)
     out = sys.stderr if args.json else sys.stdout
     result = run_loop(scene, goal, options, meshcat=meshcat, record_html=args.record,
                       on_step=lambda step: print(format_step(step), file=out, flush=True))
@@ -113,12 +108,5 @@ def run(args) -> int:
     if args.record:
         print(f"wrote {args.record} (a standalone replay: open it in a browser)", file=sys.stderr)
     if args.meshcat:
-        import time
-
-        print("serving Meshcat; Ctrl-C to stop", file=sys.stderr)
-        try:
-            while True:
-                time.sleep(1.0)
-        except KeyboardInterrupt:  # the way to stop serving: not an error
-            pass
+        serve_until_interrupted()
     return 0
