@@ -21,7 +21,7 @@ import numpy as np
 from models import robot as R
 from relaff_drake.actions import Action
 from relaff_drake.errors import UserError
-from relaff_drake.frames import table_to_world_point, table_to_world_vector
+from relaff_drake.frames import table_to_world_point, table_to_world_vector, world_to_table_xy
 from relaff_drake.scene import footprint_corners
 
 # Where the hand meets the object: height of the contact point above the table, and how far before
@@ -70,6 +70,12 @@ PADDLE_CORNERS_H = [np.array([sx * R.HAND_THICKNESS_M / 2, sy * R.HAND_WIDTH_M /
                     for sx in (-1, 1) for sy in (-1, 1) for z in (0.0, -R.HAND_M)]
 # Home: both hands raised beside the shoulders, out of the workspace.
 HOME_CONTACT_W = {"right": (0.42, 0.20, 0.22), "left": (-0.42, 0.20, 0.22)}
+
+
+def _table_cm(p_W) -> str:
+    """A world point's table-frame (x, y) as "x, y" in cm with one decimal, for error messages."""
+    x, y = world_to_table_xy(p_W[0], p_W[1])
+    return f"{x:.1f}, {y:.1f}"
 
 
 @dataclass(frozen=True)
@@ -363,7 +369,7 @@ class MotorSkills:
                         return Segment(name, np.array(times), np.array(knots), guarded), True
                     raise ActionUnreachable(
                         f"no IK solution for the {s.arm} hand at table "
-                        f"({-p[0] * 100:.1f}, {p[1] * 100:.1f}) cm during the {name}")
+                        f"({_table_cm(p)}) cm during the {name}")
                 q = sol
             knots.append(q.copy())
             times.append(tau * duration)
@@ -373,7 +379,7 @@ class MotorSkills:
         """IK at p_W started from the reachability map's posture there; refused if it jumps."""
         from planning.reachability import seed_posture
 
-        seed7 = seed_posture(s.arm, s.kind, -p_W[0] * 100, p_W[1] * 100)
+        seed7 = seed_posture(s.arm, s.kind, *world_to_table_xy(p_W[0], p_W[1]))
         if seed7 is None:
             return None
         guess = q.copy()
@@ -391,7 +397,7 @@ class MotorSkills:
         """
         from planning.reachability import seed_posture
 
-        seed7 = seed_posture(s.arm, s.kind, -s.start_W[0] * 100, s.start_W[1] * 100)
+        seed7 = seed_posture(s.arm, s.kind, *world_to_table_xy(s.start_W[0], s.start_W[1]))
         guess = q.copy()
         if seed7 is not None:
             guess[self.ik.arm_index[s.arm]] = seed7
@@ -461,7 +467,7 @@ class MotorSkills:
                 raise ActionUnreachable(
                     f"{action}: object {action.obj!r} is outside the {s.arm} arm's action space for "
                     f"{action.kind} (no IK solution for the pre-action pose at table "
-                    f"({-s.start_W[0] * 100:.1f}, {s.start_W[1] * 100:.1f}) cm)")
+                    f"({_table_cm(s.start_W)}) cm)")
             q_pre = sol
         # The descent onto the pre-action pose is planned backwards, lifting from q_pre in its own
         # posture branch as far as the arm reaches (up to APPROACH_LIFT_M), then reversed.
