@@ -187,10 +187,6 @@ def _half_planes(poly: np.ndarray) -> np.ndarray:
     return np.stack([nx, ny, nx * poly[..., 0] + ny * poly[..., 1]], axis=-1)
 
 
-def _residuals(params, dims, eyes):
-    return _OutlineResiduals(eyes, dims)(np.asarray(params, float)[None])[0]
-
-
 def _huber_cost(r, delta=HUBER_PX):
     a = np.abs(r)
     return float(np.sum(np.where(a <= delta, 0.5 * r * r, delta * (a - 0.5 * delta))))

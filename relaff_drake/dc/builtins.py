@@ -62,9 +62,6 @@ class PredicateRegistry:
         shape (N,) or Python floats for numbers, str for atoms) and returns bools broadcastable to (N,)."""
         self._preds[(name, arity)] = RegisteredPredicate(name, arity, fn, doc)
 
-    def unregister(self, name: str, arity: int) -> None:
-        self._preds.pop((name, arity), None)
-
     def __contains__(self, key) -> bool:
         return key in self._preds
 

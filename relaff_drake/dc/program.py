@@ -133,10 +133,6 @@ class Program:
                 raise DCError(f"{where}: unknown distribution {dist}; known: {known}")
         self.clauses.append(Clause(head, time, dist, tuple(item.body), source, item.line))
 
-    def add_clause_text(self, text: str, source: str = "<facts>") -> None:
-        """Add clauses/facts given as text, e.g. ``push(o1).``."""
-        self.add_text(text, source)
-
     def add_scene(self, scene) -> None:
         """The scene's facts: object(Id), shape(Id, Shape), coordX(Id):0 ~ val(X), coordY(Id):0 ~ val(Y)."""
         lines = []
@@ -147,13 +143,6 @@ class Program:
 
     def copy(self) -> "Program":
         return Program(list(self.clauses), list(self.notes))
-
-    # ---- indexes --------------------------------------------------------------------------------
-    def by_layer(self) -> dict[str, dict[tuple, list[Clause]]]:
-        out: dict[str, dict] = {"static": {}, "0": {}, "t": {}, "t+1": {}}
-        for c in self.clauses:
-            out[c.time or "static"].setdefault(c.key, []).append(c)
-        return out
 
     def warn_notes(self, stream=None) -> None:
         for n in self.notes:
