@@ -8,6 +8,13 @@ import numpy as np
 import pytest
 
 from relaff_drake.dc import DCError, Program, VectorEngine
+from relaff_drake.dc import vectorized
+
+# the engine picks a template only where its cost model says it pays; these tests exercise the
+# template path itself, so they make particles free (op counts alone decide)
+@pytest.fixture
+def templates_whenever_fewer_ops(monkeypatch):
+    monkeypatch.setattr(vectorized, "RUN_PARTICLES", 1e12)
 
 FIXTURES = Path(__file__).parent / "fixtures"
 
@@ -19,6 +26,12 @@ def _engines(text_or_program, actions):
 
 def _template_keys(eng):
     return [k for k in eng._plans if k[0] == "tstep"]
+
+
+def _runs_a_template(eng, ps, acts):
+    """Whether a step of ``ps`` with ``acts`` runs some template plan (the engine's choice by cost)."""
+    _unit, plans = eng._step_units(np.asarray(acts), frozenset(), eng._full_rows(ps))
+    return any(values is not None for _plan, values in plans)
 
 
 # every clause kind a template must turn into masks: a constant argument (right), a variable one (D)
@@ -37,15 +50,15 @@ DET_ACTIONS = ["move(a,left,10)", "move(a,right,10)", "move(a,right,20)", "move(
                "wait"]
 
 
-def test_template_step_gives_the_values_of_per_action_plans():
+def test_template_step_gives_the_values_of_per_action_plans(templates_whenever_fewer_ops):
     tm, per = _engines(DETERMINISTIC, DET_ACTIONS)
     rng = np.random.default_rng(0)
     acts = rng.integers(0, len(DET_ACTIONS), 4000)
     ps_t, ps_p = tm.prior(4000, rng), per.prior(4000, rng)
     for _ in range(3):
+        assert _runs_a_template(tm, ps_t, acts) and not _runs_a_template(per, ps_p, acts)
         ps_t, ps_p = tm.step(ps_t, acts, rng), per.step(ps_p, acts, rng)
         acts = rng.permutation(acts)
-    assert _template_keys(tm) and not _template_keys(per)
     assert sorted(tm.state_text()) == sorted(per.state_text())  # rows may come in another order
     for name in tm.state_text():
         (vt, dt), (vp, dp) = tm.get(ps_t, name), per.get(ps_p, name)
@@ -58,7 +71,7 @@ def test_template_step_gives_the_values_of_per_action_plans():
     assert tm.holds(one, "still(b):t", rng)[0].tolist() == [True, False]
 
 
-def test_a_template_that_cannot_be_compiled_falls_back_to_per_action_plans():
+def test_a_template_that_cannot_be_compiled_falls_back_to_per_action_plans(templates_whenever_fewer_ops):
     # path/2 is recursive: with the target a per-particle register the engine cannot unfold it, so the
     # template is refused and each action runs its own (ground) plan -- with the same answer
     text = ("e(a, b). e(b, c). path(X, Y) := e(X, Y). path(X, Y) := e(X, Z), path(Z, Y). "
@@ -73,7 +86,7 @@ def test_a_template_that_cannot_be_compiled_falls_back_to_per_action_plans():
     assert tm._bad_templates and not _template_keys(tm)
 
 
-def test_template_keeps_the_conflict_error():
+def test_template_keeps_the_conflict_error(templates_whenever_fewer_ops):
     # two clauses defining d(o) in one world: an error with either plan kind
     text = ("obj(o). x:0 ~ val(0). d(O):t ~ gaussian(1, 1) := action(kick(O, hard)). "
             "d(O):t ~ gaussian(2, 1) := action(kick(O, _)). x:t+1 ~ val(D) := d(o):t ~= D.")
@@ -102,7 +115,7 @@ PAPER_ACTIONS = [f"tap(o{i},{arm},{d})" for i in (1, 2, 3) for arm in ("left", "
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_template_steps_agree_in_distribution_on_the_paper_model(seed):
+def test_template_steps_agree_in_distribution_on_the_paper_model(seed, templates_whenever_fewer_ops):
     # random scenes, two mixed steps of random taps and pushes (secondary effects, both arms, both
     # distances): every coordinate's mean and spread, and a relation, agree between the plan kinds
     p = _tap_program(seed)
@@ -113,9 +126,10 @@ def test_template_steps_agree_in_distribution_on_the_paper_model(seed):
     res = []
     for eng in (tm, per):
         r = np.random.default_rng(seed + 20)
-        ps = eng.step(eng.step(eng.prior(n, r), a1, r), a2, r)
+        ps = eng.prior(n, r)
+        assert _runs_a_template(eng, ps, a1) == (eng is tm)
+        ps = eng.step(eng.step(ps, a1, r), a2, r)
         res.append((eng, ps, r))
-    assert _template_keys(tm)
     (e1, p1, r1), (e2, p2, r2) = res
     for o in ("o1", "o2", "o3", "o4"):
         for c in ("coordX", "coordY"):
@@ -140,3 +154,18 @@ def test_one_action_runs_the_per_action_plan_sample_for_sample():
         r = np.random.default_rng(5)
         outs.append(eng.step(eng.prior(500, r), np.full(500, 3), r).value)
     np.testing.assert_array_equal(outs[0], outs[1])
+
+
+def test_the_cost_model_keeps_per_action_plans_where_a_template_holds_their_sum():
+    # a learned-style program names each arm and distance: the template's plan is about the sum of
+    # its members', so with many particles per action the per-action plans are chosen
+    text = "obj(a). x(O):0 ~ val(0) := obj(O). " + " ".join(
+        f"d(O):t ~ gaussian({i}, 1) := action(move(O, {arm}, {dist})). "
+        for i, (arm, dist) in enumerate([(arm, dist) for arm in ("left", "right") for dist in (10, 20)])) + (
+        "x(O):t+1 ~ val(Y) := x(O):t ~= X, d(O):t ~= D, Y is X + D. "
+        "x(O):t+1 ~ val(X) := x(O):t ~= X, \\+ d(O):t ~= _.")
+    acts = [f"move(a,{arm},{dist})" for arm in ("left", "right") for dist in (10, 20)]
+    eng = VectorEngine(Program.from_text(text), actions=acts)
+    ps = eng.prior(8000, np.random.default_rng(0))
+    assert not _runs_a_template(eng, ps, np.repeat(np.arange(4), 2000))
+    assert _runs_a_template(eng, eng.prior(8, np.random.default_rng(0)), np.arange(8) % 4)  # few: one run pays

@@ -126,17 +126,54 @@ class Plan:
     result: object = None  # plan-specific: mask / (def, value) / [(term, mask)]
     logw: list = field(default_factory=list)  # registers of log-weight increments
     version: int = 0
+    # per op, the registers no later op reads and no output needs: dropped after it, so a run's
+    # working set is its live registers, not all of them (a 185-op plan on 4,000 particles holds
+    # 6 MB otherwise, far more than the core's cache)
+    frees: list | None = None
 
     def run(self, env: Env) -> list:
         R = [None] * self.nreg
         with np.errstate(all="ignore"):
-            for op in self.ops:
-                op(R, env)
+            if self.frees is None:
+                for op in self.ops:
+                    op(R, env)
+            else:
+                for op, dead in zip(self.ops, self.frees):
+                    op(R, env)
+                    for i in dead:
+                        R[i] = None
         return R
+
+    def plan_frees(self, reads: list) -> "Plan":
+        """Set ``frees`` from each op's read registers (reads[k] for ops[k]); returns self."""
+        keep: set = set()
+        _collect_regs((self.writes, self.result, self.logw), keep)
+        last: dict = {}
+        for k, rs in enumerate(reads):
+            for i in rs:
+                last[i] = k
+        frees = [[] for _ in self.ops]
+        for i, k in last.items():
+            if i not in keep:
+                frees[k].append(i)
+        self.frees = [tuple(f) for f in frees]
+        return self
 
 
 def _get(R, x):
     return R[x.i] if isinstance(x, Reg) else x
+
+
+def _collect_regs(x, out: set) -> None:
+    """The indices of every register in a nest of tuples / lists / dicts."""
+    if isinstance(x, Reg):
+        out.add(x.i)
+    elif isinstance(x, (tuple, list)):
+        for y in x:
+            _collect_regs(y, out)
+    elif isinstance(x, dict):
+        for y in x.values():
+            _collect_regs(y, out)
 
 
 @dataclass
@@ -188,6 +225,7 @@ class Compiler:
         self.action, self.time0 = action, time0 or ctx == "prior"
         self.ev_keys = ev_keys
         self.ops: list = []
+        self.reads: list = []  # per op, the registers it reads (liveness: Plan.frees)
         self.nreg = 0
         self.memo: dict = {}  # (layer, ground) -> (def, value)
         self.enum_memo: dict = {}
@@ -230,8 +268,11 @@ class Compiler:
         self.nreg += 1
         return r
 
-    def emit(self, op) -> None:
+    def emit(self, op, reads=()) -> None:
+        """Append an op; ``reads``: the indices of the registers it reads (all of them: a register
+        is dropped after its last reader)."""
         self.ops.append(op)
+        self.reads.append(tuple(reads))
 
     def fn(self, f, args, kind="num", support=None) -> Reg:
         """A register computed as f(*args) (args: registers or constants). f is pure, so the same
@@ -280,7 +321,7 @@ class Compiler:
                 for j, i in regs:
                     vals[j] = R[i]
                 R[oi] = f(*vals)
-        self.emit(op)
+        self.emit(op, [x.i for x in args if isinstance(x, Reg)])
         return o
 
     # masks: None = every particle, False = none, Reg = some
@@ -597,7 +638,7 @@ class Compiler:
                 for j, i in regs:
                     args[j] = R[i]
                 R[oi] = bi.call_registered(pred, args, E.n)
-            self.emit(op)
+            self.emit(op, [i for _j, i in regs])
             nm = self.m_and(m, o)
             if nm is not False:
                 out.append((s, nm))
@@ -662,8 +703,8 @@ class Compiler:
         if src == "state":
             found = [g for (ly, g) in self.eng.state_names if ly == layer and functor_key(g) == key]
         else:
-            saved = (self.ops, self.memo, self.logw, self.cse)
-            self.ops, self.memo, self.logw, self.cse = [], dict(self.memo), [], dict(self.cse)
+            saved = (self.ops, self.reads, self.memo, self.logw, self.cse)
+            self.ops, self.reads, self.memo, self.logw, self.cse = [], [], dict(self.memo), [], dict(self.cse)
             try:
                 found = []
                 for c, s, _m in self.clause_branches(src, None):
@@ -675,7 +716,7 @@ class Compiler:
                         if g not in found:
                             found.append(g)
             finally:
-                self.ops, self.memo, self.logw, self.cse = saved
+                self.ops, self.reads, self.memo, self.logw, self.cse = saved
         self.enum_memo[k] = found
         return found
 
@@ -836,7 +877,7 @@ class Compiler:
         def op(R, E):
             if np.any(R[mi]):
                 raise DCError(msg)
-        self.emit(op)
+        self.emit(op, [mi])
 
     def distribution(self, rc, s, evk, mask=None):
         """(value, params, logpdf) of one proof path's distribution; with evidence, the value is the
@@ -899,7 +940,7 @@ class Compiler:
                         tot = tot + np.where(x == v, q, 0.0)
                     with np.errstate(divide="ignore"):
                         R[oi] = np.log(tot) * np.ones(E.n)
-                self.emit(op)
+                self.emit(op, [i for _j, i in pregs] + [ei])
                 return ev_val, params, o
             if len(values) == 1:
                 return values[0], params, None
@@ -913,7 +954,7 @@ class Compiler:
                 for j, i in pregs:
                     ps[j] = R[i]
                 R[oi] = table[bi.sample_index(ps, E.rng, E.n)]
-            self.emit(op)
+            self.emit(op, [i for _j, i in pregs])
             return o, params, None
         if name == "gaussian" and isinstance(_walk(args[0], s), LList):
             raise VectorizeError(f"{where}: multivariate gaussian is not vectorised (use the reference engine)")
@@ -949,7 +990,7 @@ class Compiler:
                 out[idx] = bi.sample_numeric(name, [p[idx] if isinstance(p, np.ndarray) and p.ndim else p for p in ps],
                                              E.rng, idx.size)
             R[oi] = out
-        self.emit(op)
+        self.emit(op, [i for _j, i in pregs] + ([] if mi is None else [mi]))
         return o, tuple(params), None
 
     def eq_value(self, ev_reg, v, kind):
@@ -974,7 +1015,7 @@ class Compiler:
                 x = _full(R[i], E.n)
                 ps[j] = x if sel is None else x[sel]
             check(ps)
-        self.emit(op)
+        self.emit(op, [i for _j, i in pregs] + ([] if mi is None else [mi]))
 
     def finite_parts(self, name, args, s, where, mask=None):
         lst = _resolve(args[0], s)
@@ -1185,7 +1226,7 @@ class VectorEngine:
                 for g in cp.enumerate(layer, key_):
                     d, v = cp.variable(layer, g, "prior")
                     writes.append(cp.state_writes(layer, g, d, v))
-        plan = Plan(cp.ops, cp.nreg, writes, logw=cp.logw)
+        plan = Plan(cp.ops, cp.nreg, writes, logw=cp.logw).plan_frees(cp.reads)
         self._plans[key] = plan
         return plan
 
@@ -1220,7 +1261,7 @@ class VectorEngine:
             else:
                 d, v = cp.m_or([m for _c, _s, m in pieces]), None
             writes.append(cp.state_writes("c", g, d, v))
-        return Plan(cp.ops, cp.nreg, writes, logw=cp.logw, version=version)
+        return Plan(cp.ops, cp.nreg, writes, logw=cp.logw, version=version).plan_frees(cp.reads)
 
     def _templates(self):
         """Action templates: actions with the same functor, arity and first argument (the main
@@ -1295,7 +1336,7 @@ class VectorEngine:
             if d is False:
                 cp.logw.append(-np.inf)
         result = build(cp)
-        plan = Plan(cp.ops, cp.nreg, result=result, logw=cp.logw, version=version)
+        plan = Plan(cp.ops, cp.nreg, result=result, logw=cp.logw, version=version).plan_frees(cp.reads)
         self._plans[key] = plan
         return plan
 
@@ -1439,28 +1480,38 @@ class VectorEngine:
         return ParticleSet(ps.t + 1, value, defined, logw)
 
     def _step_units(self, acts, evk, full):
-        """How a mixed step runs: unit[a] is the plan run of action a (one per template that two or
-        more of the step's actions share, else one per action), plans[u] = (plan, per-action
-        argument table or None). Steps with evidence keep one plan per action."""
-        present = np.flatnonzero(np.bincount(acts, minlength=len(self.actions)))
+        """How a mixed step runs: unit[a] is the plan run of action a, plans[u] = (plan, per-action
+        argument table or None). The actions of one template run as one template plan when that is
+        cheaper by _run_cost than their own plans (a template of the paper model's taps: 185 ops for
+        all four against ~110 each; of a learned program, whose clauses name each arm and distance,
+        about the sum of its members' ops on all their particles: then not). Steps with evidence
+        keep one plan per action."""
+        sizes = np.bincount(acts, minlength=len(self.actions))
+        present = np.flatnonzero(sizes).tolist()
         of, specs = self._templates() if self.templates and not evk else ({}, [])
-        count: dict = {}
-        for a in present.tolist():
+        members: dict = {}
+        for a in present:
             if a in of:
-                count[of[a]] = count.get(of[a], 0) + 1
+                members.setdefault(of[a], []).append(a)
         unit = np.zeros(len(self.actions), np.intp)
-        plans, ids = [], {}
-        for a in present.tolist():
-            tid = of.get(a)
-            if tid is not None and count[tid] > 1:
-                if tid not in ids:
-                    tplan = self._plan_template(tid, evk, full)
-                    ids[tid] = None if tplan is None else len(plans)
-                    if tplan is not None:
-                        plans.append((tplan, specs[tid][1]))
-                if ids[tid] is not None:
-                    unit[a] = ids[tid]
-                    continue
+        plans, done = [], set()
+        for a in present:
+            if a in done:
+                continue
+            group = members.get(of.get(a), ())
+            if len(group) > 1:
+                own = [self._plan_step(b, evk, full) for b in group]
+                tplan = self._plan_template(of[a], evk, full)
+                n = int(sizes[group].sum())
+                if tplan is not None and _run_cost(tplan, n) < sum(_run_cost(pl, int(sizes[b])) for pl, b in zip(own, group)):
+                    unit[group] = len(plans)
+                    plans.append((tplan, specs[of[a]][1]))
+                else:
+                    for pl, b in zip(own, group):
+                        unit[b] = len(plans)
+                        plans.append((pl, None))
+                done.update(group)
+                continue
             unit[a] = len(plans)
             plans.append((self._plan_step(a, evk, full), None))
         return unit, plans
@@ -1582,6 +1633,20 @@ class VectorEngine:
 
     def state_text(self) -> list[str]:
         return [str(g) + ("" if ly == "s" else ":t") for ly, g in self.state_names]
+
+
+# The cost of running a plan: a fixed cost per numpy op plus a cost per particle per op. Template
+# against per-action plans on 400-4,000 particles (paper-style and learned programs) put the break
+# even at 500-2,000 particles per op; the lower end keeps learned programs (whose templates hold
+# about the sum of their members' ops) on per-action plans, where templates measured 5-15% slower.
+# RUN_OPS: the step's own work per run (gathering the action table, writing the state rows) in ops.
+RUN_PARTICLES = 500
+RUN_OPS = 20
+
+
+def _run_cost(plan, n):
+    """A plan run's cost on n particles, in units of one op's fixed cost."""
+    return (len(plan.ops) + RUN_OPS) * (1.0 + n / RUN_PARTICLES)
 
 
 def _mask(m, R, n):
