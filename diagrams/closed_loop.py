@@ -377,7 +377,7 @@ def run_loop(scene: Scene, goal, options: LoopOptions = LoopOptions(), *, meshca
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import EventStatus
 
-    from diagrams.station import object_poses_cm
+    from diagrams.station import finish_recording, object_poses_cm
 
     if record_html is not None and meshcat is None:
         from pydrake.geometry import Meshcat
@@ -420,11 +420,7 @@ def run_loop(scene: Scene, goal, options: LoopOptions = LoopOptions(), *, meshca
     simulator.AdvanceTo(t_end)
     if meshcat is not None:
         diagram.ForcedPublish(root)  # the final poses and belief, also into the recording
-        meshcat.StopRecording()
-        meshcat.PublishRecording()
-        if record_html is not None:
-            with open(record_html, "w") as f:
-                f.write(meshcat.StaticHtml())
+        finish_recording(meshcat, record_html)
     report = report_port.Eval(root)
     if not report.finished:
         raise RuntimeError(f"the closed loop did not finish within {t_end:.0f} s of simulated time "

@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from diagrams.station import MakeStation, StationScenario, object_heights_cm, object_poses_cm
+from diagrams.station import (MakeStation, StationScenario, finish_recording, object_heights_cm,
+                              object_poses_cm)
 from planning.action_executor import ActionCommand, ActionExecutor, ExecutionStatus
 from planning.motor_skills import ActionUnreachable, MotorSkills, ObjectBelief
 from relaff_drake.actions import Action
@@ -187,11 +188,7 @@ def simulate_action(scene: Scene, action: Action, *, belief: ObjectBelief | None
     simulator.AdvanceTo(root.get_time() + SETTLE_TIME_S)  # let a sliding box come to rest
     wall = time.perf_counter() - t1
     if meshcat is not None:
-        meshcat.StopRecording()
-        meshcat.PublishRecording()
-        if record_html is not None:
-            with open(record_html, "w") as f:
-                f.write(meshcat.StaticHtml())
+        finish_recording(meshcat, record_html)
     after = object_poses_cm(plant, plant_context, scene.ids)
     heights = object_heights_cm(plant, plant_context, scene.ids)
     return ActionOutcome(action, before, after, status, root.get_time(), wall, build_time, heights)

@@ -292,3 +292,14 @@ def MakeStation(scenario: StationScenario, meshcat=None):
     diagram = builder.Build()
     diagram.set_name("station")
     return diagram
+
+
+def finish_recording(meshcat, record_html: str | None = None) -> None:
+    """End a Meshcat recording started with ``meshcat.StartRecording()``: publish it (the viewer's
+    animation controls replay it) and, if ``record_html`` is given, save it as a standalone replay.
+    """
+    meshcat.StopRecording()
+    meshcat.PublishRecording()
+    if record_html is not None:
+        with open(record_html, "w") as f:
+            f.write(meshcat.StaticHtml())
