@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-from scipy.special import gammaln
 
 from relaff_drake.dc.errors import DCError
 
@@ -132,6 +131,13 @@ def sample_numeric(name: str, p: list, rng: np.random.Generator, n: int) -> np.n
     raise KeyError(name)
 
 
+def _gammaln(x):
+    # scipy.special costs ~0.2 s to import: only programs with poisson/beta/gamma evidence pay it.
+    from scipy.special import gammaln
+
+    return gammaln(x)
+
+
 def logpdf_numeric(name: str, p: list, x) -> np.ndarray:
     """log density (continuous) or log mass (poisson) at x."""
     x = np.asarray(x, float)
@@ -146,14 +152,14 @@ def logpdf_numeric(name: str, p: list, x) -> np.ndarray:
         if name == "poisson":
             lam = np.asarray(p[0], float)
             ok = (x >= 0) & (x == np.floor(x))
-            return np.where(ok, x * np.log(lam) - lam - gammaln(x + 1), -np.inf)
+            return np.where(ok, x * np.log(lam) - lam - _gammaln(x + 1), -np.inf)
         if name == "beta":
             a, b = p
             ok = (x > 0) & (x < 1)
-            return np.where(ok, (a - 1) * np.log(x) + (b - 1) * np.log1p(-x) + gammaln(a + b) - gammaln(a) - gammaln(b), -np.inf)
+            return np.where(ok, (a - 1) * np.log(x) + (b - 1) * np.log1p(-x) + _gammaln(a + b) - _gammaln(a) - _gammaln(b), -np.inf)
         if name == "gamma":
             k, th = p
-            return np.where(x > 0, (k - 1) * np.log(x) - x / th - gammaln(k) - k * np.log(th), -np.inf)
+            return np.where(x > 0, (k - 1) * np.log(x) - x / th - _gammaln(k) - k * np.log(th), -np.inf)
     raise KeyError(name)
 
 
