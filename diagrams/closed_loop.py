@@ -142,8 +142,7 @@ def _make_true_perception(plant, scene: Scene):
     from pydrake.math import RigidTransform
     from pydrake.systems.framework import LeafSystem
 
-    from relaff_drake.frames import world_to_table_xy, yaw_world_to_table
-
+    from diagrams.station import table_pose_cm
     from perception.pipeline import expected_size_cm
 
     bodies = {o.id: plant.GetBodyByName("body", plant.GetModelInstanceByName(o.id)).index() for o in scene.objects}
@@ -160,12 +159,9 @@ def _make_true_perception(plant, scene: Scene):
             poses = self._poses.Eval(context)
             out = []
             for o in scene.objects:
-                X = poses[int(bodies[o.id])]
-                x, y = world_to_table_xy(*X.translation()[:2])
-                R = X.rotation().matrix()
-                yaw = float(yaw_world_to_table(float(np.arctan2(R[1, 0], R[0, 0]))))
+                x, y, yaw = table_pose_cm(poses[int(bodies[o.id])])
                 yaw = (yaw + 90.0) % 180.0 - 90.0  # a box's yaw is defined modulo 180 degrees
-                out.append(ObservedObject(o.id, o.shape, float(x), float(y), yaw, sizes[o.id],
+                out.append(ObservedObject(o.id, o.shape, x, y, yaw, sizes[o.id],
                                           sigma_cm=TRUTH_SIGMA_CM, model=o.model))
             output.set_value(out)
 

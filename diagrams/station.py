@@ -164,13 +164,17 @@ def object_poses_cm(plant, plant_context, ids=None) -> dict[str, tuple[float, fl
     out = {}
     for oid in ids:
         body = plant.GetBodyByName("body", plant.GetModelInstanceByName(oid))
-        X = plant.EvalBodyPoseInWorld(plant_context, body)
-        x, y = world_to_table_xy(*X.translation()[:2])
-        # Yaw of the body's x axis about world Z (boxes stay upright; a toppled box still gets a yaw).
-        Rm = X.rotation().matrix()
-        yaw = yaw_world_to_table(float(np.arctan2(Rm[1, 0], Rm[0, 0])))
-        out[oid] = (float(x), float(y), float(yaw))
+        out[oid] = table_pose_cm(plant.EvalBodyPoseInWorld(plant_context, body))
     return out
+
+
+def table_pose_cm(X_WB) -> tuple[float, float, float]:
+    """A body's world pose (RigidTransform) as its table-frame (x_cm, y_cm, yaw_deg)."""
+    x, y = world_to_table_xy(*X_WB.translation()[:2])
+    # Yaw of the body's x axis about world Z (boxes stay upright; a toppled box still gets a yaw).
+    R = X_WB.rotation().matrix()
+    yaw = yaw_world_to_table(float(np.arctan2(R[1, 0], R[0, 0])))
+    return (float(x), float(y), float(yaw))
 
 
 def object_heights_cm(plant, plant_context, ids) -> dict[str, float]:
