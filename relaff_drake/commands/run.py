@@ -86,8 +86,7 @@ def run(args) -> int:
 
     scene = load_scene(args.scene)
     goal = resolve_goal(args, scene)
-    for name in ("max_actions", "episodes", "horizon", "particles"):
-        minimum = 0 if name == "max_actions" else (2 if name == "particles" else 1)
+    for name, minimum in (("max_actions", 0), ("episodes", 1), ("horizon", 1), ("particles", 2)):
         if getattr(args, name) < minimum:
             raise UserError(f"--{name.replace('_', '-')} must be at least {minimum}, got {getattr(args, name)}")
 
