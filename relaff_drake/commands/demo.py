@@ -22,12 +22,13 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    from planning.goals import check_goal, load_goal
     from relaff_drake.commands import run as run_command
     from relaff_drake.scene import load_scene
 
     scene = load_scene(DEMO_SCENE)
-    args.goal, args.goal_file, args.scene = DEMO_GOAL, None, str(DEMO_SCENE)
-    goal = run_command.resolve_goal(args, scene)
+    goal = load_goal(DEMO_GOAL)
+    check_goal(goal, scene)
 
     from pydrake.geometry import Meshcat
 
