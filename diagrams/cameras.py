@@ -25,18 +25,20 @@ import math
 
 import numpy as np
 
+from models.robot import EYE_BASELINE_M, EYE_PITCH_DEG, eye_rotation_W
 from perception.camera import PinholeCamera, StereoRig
 from relaff_drake.frames import table_to_world_point
 
 IMAGE_WIDTH = 640
 IMAGE_HEIGHT = 480
 FOV_Y_DEG = 65.0
-EYE_BASELINE_M = 0.068
 EYE_NAMES = ("left_eye", "right_eye")
 RENDERER_NAME = "relaff_vtk"
 # Recommended head: eye midpoint in the table frame (cm) and pitch down from horizontal (degrees).
+# The pitch and the eyes' baseline are the robot model's (models/robot.py), so the camera rig without
+# a robot sees what the robot's eyes see; the midpoint is models.robot.EYES_MIDPOINT_W in cm.
 HEAD_EYES_MIDPOINT_CM = (0.0, -5.0, 55.0)
-HEAD_PITCH_DEG = 55.0
+HEAD_PITCH_DEG = EYE_PITCH_DEG
 # The VTK renderer's principal point, relative to CameraInfo's (see the module docstring).
 VTK_PRINCIPAL_POINT_SHIFT_PX = -0.5
 CLIPPING_M = (0.05, 5.0)
@@ -66,11 +68,7 @@ def eye_poses_from_head(midpoint_cm=HEAD_EYES_MIDPOINT_CM, pitch_deg=HEAD_PITCH_
     Returns:
         {"left_eye": X_WE, "right_eye": X_WE}; the left eye sits at the robot's left (table +x).
     """
-    p = math.radians(pitch_deg)
-    z_C = np.array([0.0, math.cos(p), -math.sin(p)])  # looking away from the robot, down
-    x_C = np.array([1.0, 0.0, 0.0])  # image right = the robot's right = world +X
-    y_C = np.cross(z_C, x_C)
-    R = np.column_stack([x_C, y_C, z_C])
+    R = eye_rotation_W(pitch_deg)  # looking away from the robot, down; image right = world +X
     mid = table_to_world_point(*midpoint_cm)
     poses = {}
     for name, side in zip(EYE_NAMES, (+1.0, -1.0)):

@@ -232,14 +232,21 @@ def _arm(arm: str) -> str:
     return "\n    ".join(parts)
 
 
-def _eye_frames() -> str:
-    """Optical eye frames (+z out of the lens, +x image right = world +X, +y image down)."""
-    from_head = []
-    p = math.radians(EYE_PITCH_DEG)
+def eye_rotation_W(pitch_deg: float = EYE_PITCH_DEG) -> np.ndarray:
+    """R_WC (3x3) of an optical eye frame looking away from the robot, ``pitch_deg`` below the
+    horizontal: +z out of the lens, +x image right = world +X, +y image down. The eye frames of this
+    model and diagrams/cameras.eye_poses_from_head (the rig without a robot) both use it."""
+    p = math.radians(pitch_deg)
     z_C = np.array([0.0, math.cos(p), -math.sin(p)])
     x_C = np.array([1.0, 0.0, 0.0])
     y_C = np.cross(z_C, x_C)
-    R = np.column_stack([x_C, y_C, z_C])
+    return np.column_stack([x_C, y_C, z_C])
+
+
+def _eye_frames() -> str:
+    """Optical eye frames (+z out of the lens, +x image right = world +X, +y image down)."""
+    from_head = []
+    R = eye_rotation_W()
     # SDF rpy: R = Rz(yaw) Ry(pitch) Rx(roll).
     pitch = math.asin(-R[2, 0])
     roll = math.atan2(R[2, 1], R[2, 2])
