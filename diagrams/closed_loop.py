@@ -30,10 +30,10 @@ from pathlib import Path
 import numpy as np
 
 from relaff_drake.errors import UserError
+from relaff_drake.evaluation.records import PERCEPTIONS
 from relaff_drake.observation import ObservedObject
 from relaff_drake.scene import Scene
 
-PERCEPTIONS = ("stereo", "truth")
 # What exploration observed (relaff explore), for the motor-skill criterion when it exists.
 DEFAULT_EXPLORATION = Path(__file__).resolve().parents[1] / "data" / "exploration.csv"
 # The truth ablation reports exact poses with this sigma: the filter needs some spread.
