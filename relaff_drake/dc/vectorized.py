@@ -1168,7 +1168,7 @@ class VectorEngine:
         self.static_actions = ("action", 1) in self.an.static
         self._clause_actions: dict = {}
         self._tmpl: tuple = (-1, {}, [])  # (len(actions) it was built for, action -> template id, templates)
-        self._bad_templates: set = set()  # template keys whose plan could not be compiled
+        self._bad_templates: set = set()  # (build, template id) whose plan could not be compiled
         self._plan_prior(frozenset())  # compile now: refusals and program errors surface at build
 
     # ---- symbols and state layout ----------------------------------------------------------------------
