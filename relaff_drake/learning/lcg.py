@@ -9,7 +9,6 @@ and what BNT, which the paper used, returns).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,10 +39,6 @@ class LinearGaussian:
         if not self.weights:
             return self.intercept if y is None else np.full(len(y), self.intercept)
         return self.intercept + np.asarray(y, float) @ np.asarray(self.weights)
-
-    def log_likelihood(self, x: np.ndarray, y: np.ndarray | None = None) -> np.ndarray:
-        r = np.asarray(x, float) - self.mean(y)
-        return -0.5 * (np.log(2 * math.pi * self.variance) + r * r / self.variance)
 
 
 def required_samples(n_params: int) -> int:
