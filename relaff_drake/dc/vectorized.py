@@ -134,7 +134,8 @@ class Plan:
     def run(self, env: Env) -> list:
         R = [None] * self.nreg
         with np.errstate(all="ignore"):
-            if self.frees is None:
+            # freeing costs a Python loop per op: only worth it when the registers outgrow the cache
+            if self.frees is None or env.n * self.nreg < FREE_ABOVE:
                 for op in self.ops:
                     op(R, env)
             else:
@@ -204,6 +205,9 @@ class ParticleSet:
         w = np.exp(lw - lw[np.isfinite(lw)].max())
         return w / w.sum()
 
+
+# A run drops dead registers when particles x registers exceed this (x 8 bytes: ~1 MB, the L2 cache).
+FREE_ABOVE = 131_072
 
 # Plans run on blocks of at most this many particles: (CHUNK,) float arrays (64 KB) stay in cache and
 # on the allocator's heap; larger temporaries would be fresh pages, page-faulted on every operation.
@@ -1168,6 +1172,7 @@ class VectorEngine:
         self.static_actions = ("action", 1) in self.an.static
         self._clause_actions: dict = {}
         self._tmpl: tuple = (-1, {}, [])  # (len(actions) it was built for, action -> template id, templates)
+        self._name_cache: tuple = ((), [])
         self._bad_templates: set = set()  # (build, template id) whose plan could not be compiled
         self._plan_prior(frozenset())  # compile now: refusals and program errors surface at build
 
@@ -1456,7 +1461,9 @@ class VectorEngine:
             sorted_acts = acts[order]
             sorted_units = unit[sorted_acts]
             bounds = np.concatenate(([0], np.flatnonzero(np.diff(sorted_units)) + 1, [n]))
-            pv, pd = np.take(ps.value, order, axis=1), np.take(ps.defined, order, axis=1)
+            pv = np.take(ps.value, order, axis=1)
+            # rows defined everywhere read the same in any order (usually all of them): no gather
+            pd = ps.defined if len(full) == ps.defined.shape[0] else np.take(ps.defined, order, axis=1)
             sv, sd = self._new_state(ps, pv, pd)
             slw = np.zeros(n)
             for lo, hi in zip(bounds[:-1], bounds[1:]):
@@ -1469,7 +1476,8 @@ class VectorEngine:
                     slw[sl] = self._logw(plan, R, m)
             inv = np.empty(n, np.intp)
             inv[order] = np.arange(n)
-            value, defined = np.take(sv, inv, axis=1), np.take(sd, inv, axis=1)
+            value = np.take(sv, inv, axis=1)
+            defined = sd if sd.all() else np.take(sd, inv, axis=1)
             logw = ps.log_weights + slw[inv]
         for k in evd:
             row = self.state_index.get(k)
@@ -1620,7 +1628,16 @@ class VectorEngine:
                 continue
             for sl, _m, R in runs:
                 mat[js, sl] = R[mi]  # broadcasts one mask into all its columns at once
-        return [str(g) for g in cols], mat.T
+        return self._names(cols), mat.T
+
+    def _names(self, terms) -> list[str]:
+        """Texts of action terms (the applicability matrix's columns); the last list's are kept, so
+        a caller passing the same term objects each time (the planner) does not re-format them."""
+        last, names = self._name_cache
+        if len(last) != len(terms) or any(a is not b for a, b in zip(last, terms)):
+            last, names = tuple(terms), [str(g) for g in terms]
+            self._name_cache = (last, names)
+        return list(names)
 
     def get(self, ps: ParticleSet, name):
         """(values, defined) of a state variable, e.g. "coordX(o1):t" (symbols decode via ``symbols``)."""
