@@ -52,22 +52,20 @@ def unify(a, b, s):
     if isinstance(b, Var):
         return {**s, b: a}
     if isinstance(a, Struct) and isinstance(b, Struct):
-        if a.functor != b.functor or len(a.args) != len(b.args):
+        if a.functor != b.functor:
             return None
-        for x, y in zip(a.args, b.args):
-            s = unify(x, y, s)
-            if s is None:
-                return None
-        return s
-    if isinstance(a, LList) and isinstance(b, LList):
-        if len(a.items) != len(b.items):
+        xs, ys = a.args, b.args
+    elif isinstance(a, LList) and isinstance(b, LList):
+        xs, ys = a.items, b.items
+    else:
+        return s if a == b else None
+    if len(xs) != len(ys):
+        return None
+    for x, y in zip(xs, ys):
+        s = unify(x, y, s)
+        if s is None:
             return None
-        for x, y in zip(a.items, b.items):
-            s = unify(x, y, s)
-            if s is None:
-                return None
-        return s
-    return s if a == b else None
+    return s
 
 
 def eval_arith(t, s, where: str) -> float:
