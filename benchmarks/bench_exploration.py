@@ -50,13 +50,17 @@ def main(argv=None) -> int:
     ap.add_argument("--actions", type=int, default=20)
     ap.add_argument("--seed", type=int, default=100)
     args = ap.parse_args(argv)
+    from diagrams.exploration import simulate_episode
+    from relaff_drake.commands.explore import load_reachable
+
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         files = {}
         for workers in (1, 2):
             path = Path(tmp) / f"w{workers}.csv"
             t0 = time.perf_counter()
-            run_exploration(args.actions, args.seed, path, workers=workers, progress=False)
+            run_exploration(args.actions, args.seed, path, workers=workers, progress=False,
+                            simulate=simulate_episode, reachable=load_reachable())
             rows.append((workers, (time.perf_counter() - t0) / args.actions))
             files[workers] = path.read_text()
         same = files[1] == files[2]

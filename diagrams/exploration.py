@@ -1,6 +1,7 @@
 """The exploration rig: one exploratory action in the physics station, seen by the stereo eyes.
 
-``simulate_episode(episode)`` is the "drake" simulator of relaff_drake/exploration.py:
+``simulate_episode(episode)`` is the "drake" simulator of `relaff explore` (relaff_drake/commands/explore.py
+passes it to relaff_drake/exploration.run_exploration):
 
 1. the station simulates the action (diagrams/run_action.simulate_action) on the true scene; the
    executor plans the hand strokes with Drake's InverseKinematics, and an action with no IK

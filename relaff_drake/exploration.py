@@ -1,5 +1,6 @@
 """Behavioural exploration (the paper's section 4.1): episodes, their outcomes as CSV rows, and the
-resumable, parallel run. Knows no Drake: the simulator is passed in by name (``SIMULATORS``).
+resumable, parallel run. Knows no Drake: the simulator and the action spaces are passed in as
+functions (the command layer resolves them: relaff_drake/commands/explore.py).
 
 An episode places a pair of objects (main ``o1``, secondary ``o2``) and executes one random action
 on the main object: tap(10|20) or push(15|25) with the right arm, or the two-arm push(15|25); the left
@@ -10,7 +11,6 @@ however often the run was interrupted and resumed.
 
 from __future__ import annotations
 
-import importlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -150,12 +150,9 @@ def outcome_row(ep: Episode, out: Outcome) -> schema.ExplorationRow:
 
 
 # -- simulators ---------------------------------------------------------------------------------
-# name -> "module:function"; the function maps an Episode to an Outcome. Resolved by name so that
-# worker processes import only what they need.
-SIMULATORS = {
-    "drake": "diagrams.exploration:simulate_episode",
-    "kinematic": "relaff_drake.exploration:kinematic_episode",
-}
+# A simulator maps an Episode to an Outcome. The physics one (diagrams/exploration.py) is resolved by
+# name in the command layer (relaff_drake/commands/explore.py) and passed in: the core never imports
+# the upper layers. It must be a module-level function, so spawned workers can unpickle it.
 
 # The kinematic stand-in's perception noise (cm, one sigma per coordinate).
 KINEMATIC_SEEN_SD_CM = 0.4
@@ -189,25 +186,15 @@ def kinematic_episode(ep: Episode) -> Outcome:
     return Outcome(True, true_before, true_after, seen(true_before), seen(true_after))
 
 
-def load_simulator(name: str) -> Callable[[Episode], Outcome]:
-    if name not in SIMULATORS:
-        raise UserError(f"unknown simulator {name!r}; known: {', '.join(SIMULATORS)}")
-    module, func = SIMULATORS[name].split(":")
-    try:
-        return getattr(importlib.import_module(module), func)
-    except ImportError as e:
-        raise UserError(f"simulator {name!r} is not available: {e}") from None
-
-
 # -- the run ------------------------------------------------------------------------------------
 _worker_sim: Callable | None = None
 _worker_reach = None
 
 
-def _init_worker(simulator: str, with_reach: bool) -> None:
+def _init_worker(simulate: Callable[[Episode], Outcome], reachable: Callable | None) -> None:
     global _worker_sim, _worker_reach
-    _worker_sim = load_simulator(simulator)
-    _worker_reach = load_reachable() if with_reach else None
+    _worker_sim = simulate
+    _worker_reach = reachable
 
 
 class EpisodeFailed(RuntimeError):
@@ -226,17 +213,6 @@ def _run_one(args: tuple[int, int]) -> schema.ExplorationRow:
                             f"and {ep.scene.object('o2').model}): {type(e).__name__}: {e}") from e
 
 
-def load_reachable():
-    """The IK action spaces as ``reachable(arm, kind, x, y)``, or None where they are not built."""
-    try:
-        from planning.reachability import load_maps, reachable  # noqa: PLC0415
-
-        load_maps()
-    except (ImportError, RuntimeError, KeyError, OSError, ValueError):
-        return None  # not installed, the maps not built (MapsMissing), or a map file being rebuilt
-    return reachable
-
-
 def existing_episodes(out: Path, seed: int) -> list[schema.ExplorationRow]:
     """Rows already in ``out`` (after cutting a partial last line); refuses another run's file."""
     schema.repair_partial_line(out)
@@ -248,8 +224,10 @@ def existing_episodes(out: Path, seed: int) -> list[schema.ExplorationRow]:
     return rows
 
 
-def run_exploration(n_actions: int, seed: int, out: str | Path, workers: int = 1, resume: bool = False,
-                    simulator: str = "drake", progress: bool = True, use_reachability: bool = True) -> list[schema.ExplorationRow]:
+def run_exploration(n_actions: int, seed: int, out: str | Path, workers: int = 1, resume: bool = False, *,
+                    simulate: Callable[[Episode], Outcome],
+                    reachable: Callable[..., bool] | None = None,
+                    progress: bool = True) -> list[schema.ExplorationRow]:
     """Run episodes 0..n_actions-1 that are not in ``out`` yet, appending each row as it finishes,
     then rewrite the file sorted by episode.
 
@@ -259,8 +237,11 @@ def run_exploration(n_actions: int, seed: int, out: str | Path, workers: int = 1
         out: the CSV.
         workers: parallel processes (1: in this process).
         resume: continue ``out``; without it an existing ``out`` is refused.
-        simulator: a key of SIMULATORS.
-        use_reachability: place main objects mostly inside the IK action spaces when they exist.
+        simulate: Episode -> Outcome, a module-level function (workers unpickle it by name): the
+            physics station's (diagrams.exploration.simulate_episode) or ``kinematic_episode``.
+        reachable: ``reachable(arm, kind, x, y, distance_cm=, size_cm=)`` of the IK action spaces
+            (planning.reachability.reachable), or None; with it, most main objects are placed
+            where the arm can act (``plan_episode``).
     Returns:
         All rows of the file, by episode.
     """
@@ -281,22 +262,20 @@ def run_exploration(n_actions: int, seed: int, out: str | Path, workers: int = 1
         schema.write_header(out)
     have = {r.episode for r in done}
     todo = [(seed, i) for i in range(n_actions) if i not in have]
-    # The kinematic stand-in has no action spaces, so its runs never depend on the maps.
-    with_reach = use_reachability and simulator != "kinematic" and load_reachable() is not None
     rows = list(done)
     bar = tqdm(total=n_actions, initial=len(have & set(range(n_actions))), unit="action",
                desc="exploring", disable=not progress, dynamic_ncols=True)
     try:
         with out.open("a", newline="") as f:
             if workers == 1 or len(todo) <= 1:
-                _init_worker(simulator, with_reach)
+                _init_worker(simulate, reachable)
                 results = map(_run_one, todo)
                 pool = None
             else:
                 import multiprocessing as mp
 
                 # spawn: a fresh interpreter per worker; Drake's threads do not survive a fork well.
-                pool = mp.get_context("spawn").Pool(workers, _init_worker, (simulator, with_reach))
+                pool = mp.get_context("spawn").Pool(workers, _init_worker, (simulate, reachable))
                 results = pool.imap_unordered(_run_one, todo)
             try:
                 for row in results:

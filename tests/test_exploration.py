@@ -5,6 +5,7 @@ import pytest
 
 from relaff_drake import exploration as ex
 from relaff_drake.cli import main
+from relaff_drake.commands import explore as explore_cmd
 from relaff_drake.errors import UserError
 from relaff_drake.learning.schema import read_exploration_csv
 
@@ -27,9 +28,9 @@ def test_kinematic_outcome_moves_the_secondary_only_when_in_reach():
         assert abs(r.distX - r.distX_true) < 10 * ex.KINEMATIC_SEEN_SD_CM
 
 
-def test_interrupted_run_resumes_without_lost_or_duplicated_rows(tmp_path, monkeypatch):
+def test_interrupted_run_resumes_without_lost_or_duplicated_rows(tmp_path):
     full = tmp_path / "full.csv"
-    ex.run_exploration(25, 3, full, simulator="kinematic", progress=False, use_reachability=False)
+    ex.run_exploration(25, 3, full, simulate=ex.kinematic_episode, progress=False)
     calls = []
 
     def flaky(ep):
@@ -38,18 +39,17 @@ def test_interrupted_run_resumes_without_lost_or_duplicated_rows(tmp_path, monke
             raise KeyboardInterrupt  # Ctrl-C in the middle of the run
         return ex.kinematic_episode(ep)
 
-    monkeypatch.setattr(ex, "load_simulator", lambda name: flaky if name == "flaky" else ex.kinematic_episode)
     part = tmp_path / "part.csv"
     with pytest.raises(KeyboardInterrupt):
-        ex.run_exploration(25, 3, part, simulator="flaky", progress=False, use_reachability=False)
+        ex.run_exploration(25, 3, part, simulate=flaky, progress=False)
     assert len(read_exploration_csv(part)) == 10
     with part.open("a") as f:
         f.write("10,3,o1,sprism_a,spri")  # and the last write was cut off
     with pytest.raises(UserError, match="exists: continue it with --resume"):
-        ex.run_exploration(25, 3, part, simulator="kinematic", progress=False, use_reachability=False)
+        ex.run_exploration(25, 3, part, simulate=ex.kinematic_episode, progress=False)
     with pytest.raises(UserError, match="was written with --seed 3"):
-        ex.run_exploration(25, 4, part, resume=True, simulator="kinematic", progress=False, use_reachability=False)
-    ex.run_exploration(25, 3, part, resume=True, simulator="kinematic", progress=False, use_reachability=False)
+        ex.run_exploration(25, 4, part, resume=True, simulate=ex.kinematic_episode, progress=False)
+    ex.run_exploration(25, 3, part, resume=True, simulate=ex.kinematic_episode, progress=False)
     assert part.read_text() == full.read_text()
 
 
@@ -69,7 +69,7 @@ def test_a_simulator_error_names_the_episode_and_keeps_the_rows(tmp_path, monkey
             raise ValueError("contact solver diverged")
         return ex.kinematic_episode(ep)
 
-    monkeypatch.setattr(ex, "load_simulator", lambda name: broken)
+    monkeypatch.setattr(explore_cmd, "load_simulator", lambda name: broken)
     out = tmp_path / "e.csv"
     assert main(["explore", "--actions", "8", "--out", str(out), "--simulator", "kinematic", "--no-progress"]) == 2
     err = capsys.readouterr().err
