@@ -265,10 +265,11 @@ def learned(args) -> None:
 def sweep(args) -> None:
     from planning.model_world import run_episode
     from relaff_drake.evaluation.records import EpisodeOptions
-    from relaff_drake.evaluation.scenegen import GenerationSpec, arm_reach, generate_scenes
+    from relaff_drake.commands.scenes import load_arm_reach
+    from relaff_drake.evaluation.scenegen import GenerationSpec, generate_scenes
 
     spec = GenerationSpec(goals=(1, 2, 3, 4), objects=tuple(args.sweep_objects), configs=args.configs, seed=0)
-    scenes = [s for s, _ in generate_scenes(spec, arm_reach())]
+    scenes = [s for s, _ in generate_scenes(spec, load_arm_reach())]
     print(f"\n## Model world: {len(scenes)} scenes (relaff scenes --reachable, seed 0), "
           f"N_e = {args.episodes}, d = {args.horizon}, budget 4\n")
     print("| goal | objects | episodes | success | mean actions | no applicable action | mean plan ms |")

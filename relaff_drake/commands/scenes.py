@@ -18,6 +18,27 @@ def _int_list(text: str, what: str) -> tuple[int, ...]:
     return values
 
 
+def load_arm_reach():
+    """`arm_reach` on the IK reachability maps of planning/reachability.py (``--reachable``).
+
+    Raises:
+        UserError: planning.reachability cannot be imported, or the maps are not built.
+    """
+    from functools import partial
+
+    from relaff_drake.evaluation.scenegen import arm_reach
+
+    try:
+        from planning.reachability import MapsMissing, load_maps, reachable
+    except ImportError as e:
+        raise UserError(f"--reachable needs planning.reachability ({e})") from None
+    try:
+        maps = load_maps()
+    except MapsMissing as e:
+        raise UserError(f"--reachable: {e}") from None
+    return arm_reach(partial(reachable, maps=maps))
+
+
 def add_arguments(parser) -> None:
     parser.add_argument("--goals", default="1,2,3,4", help="goals 1-4, comma-separated (default 1,2,3,4)")
     parser.add_argument("--objects", default="2,3,6", help="numbers of objects per scene (default 2,3,6)")
@@ -32,13 +53,13 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from relaff_drake.evaluation.scenegen import GenerationSpec, arm_reach, generate_scenes
+    from relaff_drake.evaluation.scenegen import GenerationSpec, generate_scenes
     from relaff_drake.scene import load_scene_list, save_scene_list
 
     spec = GenerationSpec(goals=_int_list(args.goals, "--goals"), objects=_int_list(args.objects, "--objects"),
                           configs=args.configs, seed=args.seed, max_actions=args.max_actions,
                           shapes=tuple(s.strip() for s in args.shapes.split(",")))
-    made = generate_scenes(spec, arm_reach() if args.reachable else None)
+    made = generate_scenes(spec, load_arm_reach() if args.reachable else None)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     save_scene_list([s for s, _ in made], out)

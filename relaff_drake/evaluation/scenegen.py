@@ -199,24 +199,17 @@ def generate_scenes(spec: GenerationSpec, reach: Callable[[SceneObject], bool] |
             for g in spec.goals for n in spec.objects for c in range(spec.configs)]
 
 
-def arm_reach() -> Callable[[SceneObject], bool]:
-    """An object passes when some arm can tap or push it the paper's shortest distance (the IK
-    reachability maps of planning/reachability.py).
+def arm_reach(reachable: Callable[..., bool]) -> Callable[[SceneObject], bool]:
+    """An object passes when some arm can tap or push it the paper's shortest distance.
 
-    Raises:
-        UserError: the maps are not built.
+    Args:
+        reachable: ``reachable(arm, kind, x, y, size_cm=, yaw_deg=)`` of the IK action spaces
+            (planning.reachability.reachable with its maps; the command layer resolves it, so this
+            core module imports no upper layer).
     """
-    try:
-        from planning.reachability import MapsMissing, load_maps, reachable
-    except ImportError as e:
-        raise UserError(f"--reachable needs planning.reachability ({e})") from None
-    try:
-        maps = load_maps()
-    except MapsMissing as e:
-        raise UserError(f"--reachable: {e}") from None
 
     def ok(o: SceneObject) -> bool:
-        return any(bool(reachable(arm, kind, o.x, o.y, size_cm=o.size_cm, yaw_deg=o.yaw_deg, maps=maps))
+        return any(bool(reachable(arm, kind, o.x, o.y, size_cm=o.size_cm, yaw_deg=o.yaw_deg))
                    for kind, arms in (("tap", ("left", "right")), ("push", ("left", "right")))
                    for arm in arms)
 
