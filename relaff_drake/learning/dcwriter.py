@@ -13,6 +13,7 @@ import math
 from pathlib import Path
 
 import models.affordances
+from relaff_drake.learning.lcg import degrees_of_freedom
 from relaff_drake.learning.model import (MIRROR, OWN, PRIOR_CONTACT_VARIANCE, PRIOR_SEC, ActionModel,
                                         AffordanceModel, EffectFit, PairModel)
 
@@ -40,8 +41,9 @@ def _linear(c0: float, cx: float, cy: float) -> str:
 def _fit_comment(fit: EffectFit, what: str) -> str:
     d = fit.dist
     sd = math.sqrt(d.variance)
-    written = f"written variance {num(fit.variance)} (predictive: x(1+p/n)"
-    written += f", shrunk towards the action's pooled {num(fit.prior_variance)})" if fit.prior_variance is not None else ")"
+    nu = degrees_of_freedom(d, fit.prior_variance)
+    written = f"written variance {num(fit.variance)} (Student-t predictive, {nu} dof, as a Gaussian of equal 95% interval"
+    written += f"; shrunk towards the action's pooled {num(fit.prior_variance)})" if fit.prior_variance is not None else ")"
     if fit.source == PRIOR_SEC:
         return f"% {what}: {PRIOR_SEC}; variance {num(fit.variance)}: the main object's plus {num(PRIOR_CONTACT_VARIANCE)}"
     if fit.source == MIRROR:

@@ -62,6 +62,31 @@ def predictive_variance(fit: LinearGaussian, prior_variance: float | None) -> fl
     return max(v * (1.0 + p / n), MIN_VARIANCE)
 
 
+def degrees_of_freedom(fit: LinearGaussian, prior_variance: float | None) -> int:
+    """Degrees of freedom of the variance estimate behind ``predictive_variance``: the fit's residual
+    ones (n - p mean parameters) plus the prior's pseudo-samples when it was shrunk."""
+    k = PRIOR_PSEUDO_SAMPLES if prior_variance is not None else 0
+    return max(k + fit.n - (1 + len(fit.weights)), 1)
+
+
+def interval_variance(fit: LinearGaussian, prior_variance: float | None) -> float:
+    """The variance to write so that the clause's 95% interval is the fit's Student-t predictive one.
+
+    With the variance itself estimated from few samples, a new sample's predictive distribution is
+    a Student t with ``degrees_of_freedom`` (normal-inverse-gamma posterior), scale^2 = the unbiased
+    posterior variance ((k s0^2 + RSS) / (k + n - p), i.e. ``predictive_variance`` times
+    (k + n) / (k + n - p)) times (1 + p/n), p/n the average leverage x^T (X^T X)^-1 x of the fit's
+    own points. DC writes Gaussians, so the written variance is that scale^2 times
+    (t_0.975 / z_0.975)^2: equal central 95% intervals (with 8 samples and 3 weights, 1.72 x).
+    """
+    from scipy.stats import norm, t  # only when learning: scipy.stats costs every import ~0.3 s
+
+    k = PRIOR_PSEUDO_SAMPLES if prior_variance is not None else 0
+    nu = degrees_of_freedom(fit, prior_variance)
+    unbiased = predictive_variance(fit, prior_variance) * (k + fit.n) / nu
+    return max(unbiased * (t.ppf(0.975, nu) / norm.ppf(0.975)) ** 2, MIN_VARIANCE)
+
+
 def fit_gaussian(x: np.ndarray) -> LinearGaussian | None:
     """ML Gaussian of samples ``x``; None when there are too few samples for its 2 parameters."""
     x = np.asarray(x, float)

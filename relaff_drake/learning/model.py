@@ -29,7 +29,7 @@ import numpy as np
 from relaff_drake.catalogue import SHAPES
 from relaff_drake.learning import region as rg
 from relaff_drake.learning.geometry import frame_for
-from relaff_drake.learning.lcg import LinearGaussian, fit_gaussian, fit_linear_gaussian, predictive_variance
+from relaff_drake.learning.lcg import LinearGaussian, fit_gaussian, fit_linear_gaussian, interval_variance
 from relaff_drake.learning.schema import ExplorationRow
 
 # The secondary "moved" (the label the region is learned from) when its displacement exceeds this.
@@ -212,7 +212,10 @@ def _fit_secondary(kind: str, main: str, sec: str, region: RegionFit, levels, ax
             continue
         c0, cx, cy = frame.linear_to_raw(fit.intercept, fit.weights[0], fit.weights[1])
         raw = LinearGaussian(c0, (cx, cy), fit.variance, fit.n)
-        return EffectFit(raw, n_own, source, predictive_variance(raw, prior), prior)
+        # The pool over all pairs is the prior's own data: shrinking it towards itself would count
+        # its samples twice (and their degrees of freedom).
+        own_prior = None if source == POOL_ALL else prior
+        return EffectFit(raw, n_own, source, interval_variance(raw, own_prior), own_prior)
     return None
 
 
@@ -258,7 +261,8 @@ def learn(rows: list[ExplorationRow], truth: bool = False, moved_cm: float = DEF
                 prior = pooled.variance if pooled is not None else None
                 for source, g in ((OWN, fit_gaussian([s.main[axis] for s in own])), (POOL_MAIN_ALL, pooled)):
                     if g is not None:
-                        fit = EffectFit(g, len(own), source, predictive_variance(g, prior), prior)
+                        own_prior = None if source == POOL_MAIN_ALL else prior  # not its own data twice
+                        fit = EffectFit(g, len(own), source, interval_variance(g, own_prior), own_prior)
                         break
                 fits.append(fit)
             am.main[m] = (fits[0], fits[1])
