@@ -93,7 +93,9 @@ def test_recognize_eval_command(program, tmp_path, capsys):
 @pytest.mark.slow
 def test_physics_recognition_runs_one_setting(program):
     pytest.importorskip("diagrams.run_action", reason="needs the station's simulate_action (issue 2)")
+    from relaff_drake.commands.recognize_eval import physics_executor
+
     rec = trial(0, generate_setting(0, 6, 0), program, world="physics", samples=200, sigma_cm=1.0,
-                perception_noise_cm=0.0, seed=0)
+                perception_noise_cm=0.0, seed=0, execute=physics_executor())
     assert rec["error"] is None, rec["error"]
     assert rec["executed"] in {str(a) for a in paper_actions([f"o{i}" for i in range(1, 7)])}

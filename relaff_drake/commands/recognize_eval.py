@@ -9,6 +9,29 @@ from pathlib import Path
 from relaff_drake.errors import UserError
 
 
+def physics_execute(scene, action) -> dict[str, tuple[float, float]]:
+    """Executes an action in the Drake station (diagrams.run_action.simulate_action): the objects'
+    true (x, y) cm afterwards. Module-level, so recognition's process pool can pickle it."""
+    from diagrams.run_action import simulate_action
+
+    out = simulate_action(scene, action)
+    return {oid: (float(p[0]), float(p[1])) for oid, p in out.after.items()}
+
+
+def physics_executor():
+    """`physics_execute`, after checking that the station can be imported.
+
+    Raises:
+        UserError: diagrams.run_action is missing (nothing was run).
+    """
+    try:
+        from diagrams.run_action import simulate_action  # noqa: F401
+    except ModuleNotFoundError as e:
+        raise UserError(f"cannot run --world physics: diagrams.run_action.simulate_action is missing "
+                        f"({e}); nothing was run") from None
+    return physics_execute
+
+
 def add_arguments(parser) -> None:
     parser.add_argument("--model", required=True, help="the learned affordance program (.dc, from `relaff learn`)")
     parser.add_argument("--settings", type=int, default=200, help="number of random settings (default 200)")
@@ -29,7 +52,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from relaff_drake.evaluation.provenance import machine_info
     from relaff_drake.evaluation.recognition import (
-        generate_setting, physics_executor, recognition_table, run_trials, summarize_recognition,
+        generate_setting, recognition_table, run_trials, summarize_recognition,
     )
 
     if args.settings < 1 or not 2 <= args.objects <= 18:
@@ -40,12 +63,12 @@ def run(args) -> int:
         raise UserError("--samples must be >= 1, --sigma > 0 and --perception-noise >= 0")
     if not Path(args.model).is_file():
         raise UserError(f"--model {args.model}: no such file")
-    if args.world == "physics":
-        physics_executor()  # refuses now, clearly, if the station is missing
+    # refuses now, clearly, if the station is missing; the model world needs no executor
+    execute = physics_executor() if args.world == "physics" else None
     settings = [generate_setting(i, args.objects, args.seed) for i in range(args.settings)]
     records = run_trials(settings, args.model, workers=args.workers, progress=not args.no_progress,
                          world=args.world, samples=args.samples, sigma_cm=args.sigma,
-                         perception_noise_cm=args.perception_noise, seed=args.seed)
+                         perception_noise_cm=args.perception_noise, seed=args.seed, execute=execute)
     summary = summarize_recognition(records)
     errors = [r["error"] for r in records if r.get("error")]
     if not summary["recognised"]:

@@ -179,29 +179,22 @@ def _trial_of(item, program_path, kw):
     return trial(index, scene, program_path, **kw)
 
 
-def physics_executor() -> Callable[[Scene, Action], Poses]:
-    """Executes an action in the Drake station (diagrams.run_action.simulate_action, issue 2/6)."""
-    try:
-        from diagrams.run_action import simulate_action
-    except ModuleNotFoundError as e:
-        raise UserError(f"cannot run --world physics: diagrams.run_action.simulate_action is missing "
-                        f"({e}); nothing was run") from None
-
-    def run(scene: Scene, action: Action) -> Poses:
-        out = simulate_action(scene, action)
-        return {oid: (float(p[0]), float(p[1])) for oid, p in out.after.items()}
-
-    return run
-
-
 def trial(index: int, scene: Scene, program_path, *, world: str, samples: int, sigma_cm: float,
-          perception_noise_cm: float, seed: int) -> dict:
+          perception_noise_cm: float, seed: int, execute: Callable[[Scene, Action], Poses] | None = None) -> dict:
     """One setting: execute a random candidate action, recognise it; the record of the trial.
 
     Randomness comes from (seed, index) alone, so trials can run in any process and order.
+
+    Args:
+        world: "model" (the program's own sample is what happened) or "physics" (``execute``).
+        execute: for world "physics": (scene, action) -> true after-poses, raising UserError for an
+            action it refuses; the Drake station's is resolved by the command layer
+            (relaff_drake.commands.recognize_eval.physics_executor), so this module imports no
+            upper layer. A module-level function, so process pools can pickle it.
     """
+    if world == "physics" and execute is None:
+        raise ValueError("world 'physics' needs execute=, e.g. relaff_drake.commands.recognize_eval.physics_executor()")
     rng = np.random.default_rng(np.random.SeedSequence([seed, 11, index]))
-    execute = physics_executor() if world == "physics" else None
     model = ProgramModel(program_path, scene, samples, rng)
     candidates = model.candidates()
     if not candidates:
