@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from relaff_drake.errors import UserError
+from relaff_drake.evaluation.faults import Faults
 from relaff_drake.evaluation.records import PERCEPTIONS
 from relaff_drake.observation import ObservedObject
 from relaff_drake.scene import Scene
@@ -168,10 +169,13 @@ def _make_true_perception(plant, scene: Scene):
     return TruePerception()
 
 
-def _make_perception_faults(noise_cm: float, missed: float, seed: int):
-    """PerceptionFaults: perception made worse (evaluation faults). The noise of a snapshot is drawn
-    from a generator seeded by the run seed and the snapshot's time, so the output is a function of
-    the context (cache-safe) and a run is reproducible."""
+def _make_perception_faults(faults: Faults, seed: int):
+    """PerceptionFaults: perception made worse (evaluation faults), through the Faults methods, so a
+    fault means here what it means in the model world (planning/model_world.py): an object is left
+    out with probability P (`Faults.detected`), and a detected object's centre and size each get
+    N(0, SIGMA^2) noise (`Faults.perturb_observation`; the paper's perceptual criterion judges both).
+    The noise of a snapshot is drawn from a generator seeded by the run seed and the snapshot's time,
+    so the output is a function of the context (cache-safe) and a run is reproducible."""
     from pydrake.common.value import Value
     from pydrake.systems.framework import LeafSystem
 
@@ -188,12 +192,16 @@ def _make_perception_faults(noise_cm: float, missed: float, seed: int):
             for o in self._in.Eval(context):
                 if not o.detected:
                     out.append(o)
-                elif missed and rng.random() < missed:
+                elif not faults.detected(rng):
                     out.append(ObservedObject.missing(o.id))
                 else:
-                    dx, dy = rng.normal(0.0, noise_cm, 2) if noise_cm else (0.0, 0.0)
-                    out.append(ObservedObject(o.id, o.shape, o.x + dx, o.y + dy, o.yaw_deg, o.size_cm, o.landmarks,
-                                              o.flags, float(np.hypot(o.sigma_cm, noise_cm)), o.model))
+                    # A size perception could not measure stays unmeasured (its draw is still made,
+                    # so the other objects' noise does not depend on it).
+                    centre, size = faults.perturb_observation((o.x, o.y), 0.0 if o.size_cm is None else o.size_cm,
+                                                              rng)
+                    out.append(ObservedObject(o.id, o.shape, float(centre[0]), float(centre[1]), o.yaw_deg,
+                                              None if o.size_cm is None else float(size), o.landmarks, o.flags,
+                                              float(np.hypot(o.sigma_cm, faults.perception_noise_cm)), o.model))
             output.set_value(out)
 
     return PerceptionFaults()
@@ -284,8 +292,9 @@ def build_closed_loop(scene: Scene, goal, options: LoopOptions, meshcat=None) ->
         builder.Connect(station.GetOutputPort("plant.body_poses"), perception.get_input_port())
     observed = perception.GetOutputPort("observed_objects")
     if options.perception_noise_cm or options.missed_detection:
-        faults = builder.AddSystem(_make_perception_faults(options.perception_noise_cm, options.missed_detection,
-                                                           options.seed))
+        faults = builder.AddSystem(_make_perception_faults(
+            Faults(perception_noise_cm=options.perception_noise_cm, missed_detection=options.missed_detection),
+            options.seed))
         builder.Connect(observed, faults.get_input_port())
         observed = faults.get_output_port()
 

@@ -5,9 +5,11 @@ planner does. `relaff eval --world model` runs this episode function:
 
     run_episode(scene, goal, options) -> dict      (the record of relaff_drake/evaluation/records.py)
 
-Faults (`--faults`) that make sense here are applied to what the robot sees: ``perception-noise``
-(Gaussian noise on every observed centre) and ``missed-detection`` (an object not seen keeps its last
-observed coordinates). ``friction`` and ``action-noise`` act on the physics and are refused.
+Faults (`--faults`) that make sense here are applied to what the robot sees, through the methods of
+relaff_drake/evaluation/faults.py that the physics loop's PerceptionFaults system uses too (one
+meaning in both worlds): ``perception-noise`` (Gaussian noise on every observed centre and size) and
+``missed-detection`` (an object not seen keeps its last observed coordinates). ``friction`` and
+``action-noise`` act on the physics and are refused.
 """
 
 from __future__ import annotations
