@@ -204,3 +204,62 @@ def test_written_variance_is_predictive_and_shrinks_small_samples():
     model = learn(synthetic_rows(TAP10, 600, seed=23), truth=True)
     fit = model.actions[("tap", 10.0, "right")].pairs[("sprism", "sprism")].displX
     assert fit.variance > fit.dist.variance and fit.variance == pytest.approx(fit.dist.variance, rel=0.1)
+
+
+def _pooled_coverage(reps: int) -> dict:
+    """Per configuration: the share of fresh samples inside the 95% interval of its learned clause,
+    over ``reps`` sparse data sets (14 rows a pair, about 7 inside the region, so the secondary's
+    clauses are pooled) from four pairs whose secondary really differs (Equation 1 with intercepts
+    5.5 to 8.6 cm: pooled, they disagree by up to 3 cm, several residual sds)."""
+    from dataclasses import replace
+
+    from relaff_drake.catalogue import CATALOGUE
+    from relaff_drake.learning.model import OWN, PRIOR_SEC
+
+    intercepts = {("sprism_a", "sprism_a"): 7.05, ("sprism_a", "bprism_a"): 5.5,
+                  ("bprism_a", "sprism_a"): 8.6, ("bprism_a", "bprism_a"): 6.3}
+    truths = {pair: replace(TAP10, sec_x=(c0, *TAP10.sec_x[1:])) for pair, c0 in intercepts.items()}
+    inside = {pair: [] for pair in truths}
+    for rep in range(reps):
+        rows = []
+        for j, (pair, t) in enumerate(truths.items()):
+            rows += synthetic_rows(t, 14, seed=[31, rep, j], pairs=(pair,), first_episode=100 * j)
+        am = learn(rows, truth=True).actions[("tap", 10.0, "right")]
+        rng = np.random.default_rng([32, rep])
+        for pair, t in truths.items():
+            shapes = (CATALOGUE[pair[0]].shape, CATALOGUE[pair[1]].shape)
+            fit = am.pairs[shapes].displX
+            if fit.source in (OWN, PRIOR_SEC):
+                continue
+            (x_lo, x_hi), (y_lo, y_hi) = t.region(*shapes)
+            dx, dy = rng.uniform(x_lo, x_hi, 50), rng.uniform(y_lo, y_hi, 50)
+            fresh = rng.normal(t.sec_x[0] + t.sec_x[1] * dx + t.sec_x[2] * dy, np.sqrt(t.sec_x[3]))
+            mean = fit.dist.intercept + fit.dist.weights[0] * dx + fit.dist.weights[1] * dy
+            inside[pair].append(np.abs(fresh - mean) <= 1.96 * np.sqrt(fit.variance))
+    return {pair: float(np.mean(np.concatenate(v))) for pair, v in inside.items()}
+
+
+def test_pooled_clauses_cover_95_percent_of_each_differing_configuration():
+    # The pooled residual variance holds the pairs' spread, so the pair farthest from the pool's
+    # mean is the one at risk: it must be near 95%, the others not far above. (The former written
+    # variance, ML x (1 + p/n), covered that pair 86%.)
+    coverage = _pooled_coverage(120)
+    assert 0.92 <= min(coverage.values()) <= 0.98, coverage
+    assert max(coverage.values()) <= 0.99, coverage
+
+
+def test_interval_variance_is_the_student_t_predictive_interval():
+    from scipy.stats import norm, t
+
+    from relaff_drake.learning.lcg import LinearGaussian, degrees_of_freedom, interval_variance
+
+    few = LinearGaussian(7.0, (0.5, 0.0), 0.4, 8)  # Equation 1's form on 8 samples: 5 residual dof
+    assert degrees_of_freedom(few, None) == 5
+    want = 0.4 * 8 / 5 * (1 + 3 / 8) * (t.ppf(0.975, 5) / norm.ppf(0.975)) ** 2
+    assert interval_variance(few, None) == pytest.approx(want)
+    # Shrunk towards a prior: 4 more dof, (4 s0^2 + RSS) / (4 + n - p).
+    assert degrees_of_freedom(few, 1.0) == 9
+    want = (4 * 1.0 + 8 * 0.4) / 9 * (1 + 3 / 8) * (t.ppf(0.975, 9) / norm.ppf(0.975)) ** 2
+    assert interval_variance(few, 1.0) == pytest.approx(want)
+    many = LinearGaussian(7.0, (0.5, 0.0), 0.4, 5000)
+    assert interval_variance(many, None) == pytest.approx(0.4, rel=0.01)  # the ML variance
