@@ -13,7 +13,7 @@ import math
 from pathlib import Path
 
 import models.affordances
-from relaff_drake.learning.lcg import degrees_of_freedom
+from relaff_drake.learning.lcg import PRIOR_PSEUDO_SAMPLES, degrees_of_freedom
 from relaff_drake.learning.model import (MIRROR, OWN, PRIOR_CONTACT_VARIANCE, PRIOR_SEC, ActionModel,
                                         AffordanceModel, EffectFit, PairModel)
 
@@ -45,9 +45,13 @@ def _fit_comment(fit: EffectFit, what: str) -> str:
     written = f"written variance {num(fit.variance)} (Student-t predictive, {nu} dof, as a Gaussian of equal 95% interval"
     written += f"; shrunk towards the action's pooled {num(fit.prior_variance)})" if fit.prior_variance is not None else ")"
     if fit.source == PRIOR_SEC:
-        return f"% {what}: {PRIOR_SEC}; variance {num(fit.variance)}: the main object's plus {num(PRIOR_CONTACT_VARIANCE)}"
+        return (f"% {what}: {PRIOR_SEC}; variance {num(fit.variance)}: the guess {num(fit.prior_variance)} "
+                f"(the main object's plus {num(PRIOR_CONTACT_VARIANCE)}, worth {PRIOR_PSEUDO_SAMPLES} samples) "
+                f"checked on the action's {d.n} samples inside this region (posterior {num(d.variance)}), "
+                f"Student-t {PRIOR_PSEUDO_SAMPLES + d.n} dof as a Gaussian of equal 95% interval")
     if fit.source == MIRROR:
-        return f"% {what}: {MIRROR} (fitted there on n={d.n}, ML sd {sd:.2f} cm; {written})"
+        return (f"% {what}: {MIRROR} (fitted there on n={d.n}, ML sd {sd:.2f} cm; variance {num(fit.variance)}, "
+                "made there as its comment says)")
     pooled = "" if fit.source == OWN else f"; {fit.source} (this configuration alone: n={fit.n_own})"
     return f"% {what}: n={d.n}, {d.n_params} parameters, ML fit, residual sd {sd:.2f} cm{pooled}; {written}"
 

@@ -79,12 +79,18 @@ def interval_variance(fit: LinearGaussian, prior_variance: float | None) -> floa
     own points. DC writes Gaussians, so the written variance is that scale^2 times
     (t_0.975 / z_0.975)^2: equal central 95% intervals (with 8 samples and 3 weights, 1.72 x).
     """
-    from scipy.stats import norm, t  # only when learning: scipy.stats costs every import ~0.3 s
-
     k = PRIOR_PSEUDO_SAMPLES if prior_variance is not None else 0
     nu = degrees_of_freedom(fit, prior_variance)
     unbiased = predictive_variance(fit, prior_variance) * (k + fit.n) / nu
-    return max(unbiased * (t.ppf(0.975, nu) / norm.ppf(0.975)) ** 2, MIN_VARIANCE)
+    return max(unbiased * t_interval_factor(nu), MIN_VARIANCE)
+
+
+def t_interval_factor(dof: float) -> float:
+    """(t_0.975(dof) / z_0.975)^2: the variance factor that gives a Gaussian the central 95%
+    interval of a Student t with ``dof`` degrees of freedom and the same scale."""
+    from scipy.stats import norm, t  # only when learning: scipy.stats costs every import ~0.3 s
+
+    return float((t.ppf(0.975, dof) / norm.ppf(0.975)) ** 2)
 
 
 def fit_gaussian(x: np.ndarray) -> LinearGaussian | None:

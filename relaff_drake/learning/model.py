@@ -29,7 +29,8 @@ import numpy as np
 from relaff_drake.catalogue import SHAPES
 from relaff_drake.learning import region as rg
 from relaff_drake.learning.geometry import frame_for
-from relaff_drake.learning.lcg import LinearGaussian, fit_gaussian, fit_linear_gaussian, interval_variance
+from relaff_drake.learning.lcg import (MIN_VARIANCE, PRIOR_PSEUDO_SAMPLES, LinearGaussian, fit_gaussian,
+                                      fit_linear_gaussian, interval_variance, t_interval_factor)
 from relaff_drake.learning.schema import ExplorationRow
 
 # The secondary "moved" (the label the region is learned from) when its displacement exceeds this.
@@ -174,21 +175,37 @@ def _learn_region(kind: str, travel: float, main: str, sec: str, levels) -> Regi
     return RegionFit(tuple(dx), tuple(dy), PRIOR, 0, 0, float("nan"))
 
 
-def _prior_secondary(kind: str, main: str, sec: str, axis: int, main_fit: EffectFit | None) -> EffectFit | None:
+def _prior_secondary(kind: str, main: str, sec: str, axis: int, main_fit: EffectFit | None,
+                     region: RegionFit, pool: list[_Sample]) -> EffectFit | None:
     """No data to fit: a secondary in the way is carried to the end of the main object's travel.
     Along the stroke its mean is the main's displacement minus the gap between the faces (u), which
-    is linear in (distX, distY) for the pair; across the stroke 0. Variance: the main's along the
-    stroke plus PRIOR_CONTACT_VARIANCE."""
+    is linear in (distX, distY) for the pair; across the stroke 0.
+
+    Variance: the geometric guess (the main's along the stroke plus PRIOR_CONTACT_VARIANCE) as an
+    inverse-gamma prior worth lcg.PRIOR_PSEUDO_SAMPLES, updated by the prior mean's squared errors
+    on the action's samples (``pool``, all pairs) that fall inside this pair's region: too few to
+    fit 3 weights, enough to check a guess (nothing is fitted, so each is a degree of freedom).
+    Written as the Gaussian of the Student-t's 95% interval, like every fitted clause."""
     along = 0 if kind == "tap" else 1
     if main_fit is None:
         return None
     frame = frame_for(kind, main, sec)
+    travel = main_fit.dist.intercept
     if axis == along:
-        c0, cx, cy = frame.linear_to_raw(main_fit.dist.intercept, -1.0, 0.0)
+        c0, cx, cy = frame.linear_to_raw(travel, -1.0, 0.0)
     else:
         c0, cx, cy = 0.0, 0.0, 0.0
-    var = main_fit.variance + PRIOR_CONTACT_VARIANCE
-    return EffectFit(LinearGaussian(c0, (cx, cy), var, 0), 0, PRIOR_SEC, var, None)
+    guess = main_fit.variance + PRIOR_CONTACT_VARIANCE
+    u_b, v_b = frame.to_uv(np.array(region.dx), np.array(region.dy))
+    box = rg.Box(min(u_b), max(u_b), min(v_b), max(v_b))
+    u, v = _uv(kind, pool)
+    inside = box.contains(u, v)
+    x = np.array([s_.sec[axis] for s_ in pool])[inside]
+    err = x - (travel - u[inside] if axis == along else 0.0)
+    k, m = PRIOR_PSEUDO_SAMPLES, len(err)
+    posterior = (k * guess + float(np.sum(err**2))) / (k + m)
+    var = max(posterior * t_interval_factor(k + m), MIN_VARIANCE)
+    return EffectFit(LinearGaussian(c0, (cx, cy), posterior, m), m, PRIOR_SEC, var, guess)
 
 
 def _fit_secondary(kind: str, main: str, sec: str, region: RegionFit, levels, axis: int) -> EffectFit | None:
@@ -273,8 +290,10 @@ def learn(rows: list[ExplorationRow], truth: bool = False, moved_cm: float = DEF
                 own = [s for s in samples if s.main_shape == m and s.sec_shape == s_]
                 levels = [(OWN, own), (POOL_SEC, [s for s in samples if s.main_shape == m]), (POOL_ALL, samples)]
                 reg = _learn_region(kind, travel, m, s_, levels)
-                fx = _fit_secondary(kind, m, s_, reg, levels, 0) or _prior_secondary(kind, m, s_, 0, along_fit)
-                fy = _fit_secondary(kind, m, s_, reg, levels, 1) or _prior_secondary(kind, m, s_, 1, along_fit)
+                fx = (_fit_secondary(kind, m, s_, reg, levels, 0)
+                      or _prior_secondary(kind, m, s_, 0, along_fit, reg, samples))
+                fy = (_fit_secondary(kind, m, s_, reg, levels, 1)
+                      or _prior_secondary(kind, m, s_, 1, along_fit, reg, samples))
                 note = ""
                 if fx is None or fy is None:
                     note = "too few samples inside the region even when pooled over all shape pairs"
