@@ -27,7 +27,7 @@ from relaff_drake.dc.errors import DCError, VectorizeError
 from relaff_drake.dc.parser import parse_single, parse_term
 from relaff_drake.dc.program import Program, literal_time
 from relaff_drake.dc.query import normalise_evidence
-from relaff_drake.dc.reference import Prover, _user_var, resolve
+from relaff_drake.dc.reference import Prover, _user_var, deref, resolve
 from relaff_drake.dc.terms import (Atom, LList, Num, Struct, Timed, Var, functor_key, is_ground, rename,
                                    term_vars)
 
@@ -46,23 +46,8 @@ class Reg:
 
 
 # ---- substitution helpers that know registers -------------------------------------------------------
-def _walk(t, s):
-    while isinstance(t, Var) and t in s:
-        t = s[t]
-    return t
-
-
-def _resolve(t, s):
-    t = _walk(t, s)
-    if isinstance(t, Struct):
-        return Struct(t.functor, tuple(_resolve(a, s) for a in t.args))
-    if isinstance(t, LList):
-        return LList(tuple(_resolve(a, s) for a in t.items))
-    if isinstance(t, Timed):
-        return Timed(_resolve(t.term, s), t.time)
-    return t
-
-
+# (walking and resolving substitutions is the reference engine's deref/resolve: a register is a
+# leaf term to them, like a number)
 def _has_reg(t) -> bool:
     if isinstance(t, Reg):
         return True
@@ -77,7 +62,7 @@ def _has_reg(t) -> bool:
 
 def _unify(a, b, s, conds):
     """Unify; equalities that involve registers are appended to ``conds`` (checked per particle)."""
-    a, b = _walk(a, s), _walk(b, s)
+    a, b = deref(a, s), deref(b, s)
     if isinstance(a, Var):
         return s if a == b else {**s, a: b}
     if isinstance(b, Var):
@@ -415,7 +400,7 @@ class Compiler:
 
     # ---- arithmetic --------------------------------------------------------------------------------
     def arith(self, t, s, where):
-        t = _walk(t, s)
+        t = deref(t, s)
         if isinstance(t, Reg):
             if t.kind == "num":
                 return t
@@ -432,7 +417,7 @@ class Compiler:
             if not any(isinstance(a, Reg) for a in args):
                 return float(bi.apply_op(t.functor, args))
             return self.fn(f, args)
-        raise DCError(f"{where}: {_resolve(t, s)} is not a number or arithmetic expression")
+        raise DCError(f"{where}: {resolve(t, s)} is not a number or arithmetic expression")
 
     # ---- bodies ------------------------------------------------------------------------------------
     def solve(self, goals, branches, where):
@@ -447,8 +432,8 @@ class Compiler:
 
     def goal(self, g, b, where):
         s, m = b
-        term, time = literal_time(_walk(g, s))
-        term = _walk(term, s)
+        term, time = literal_time(deref(g, s))
+        term = deref(term, s)
         if isinstance(term, Var):
             raise DCError(f"{where}: unbound variable {_user_var(term)} called as a goal")
         if isinstance(term, Reg):
@@ -469,7 +454,7 @@ class Compiler:
             nm = self.m_and(m, self.m_not(self.m_or([bm for _, bm in sub])))
             return [] if nm is False else [(s, nm)]
         if key == ("~=", 2):
-            rv, rtime = literal_time(_walk(args[0], s))
+            rv, rtime = literal_time(deref(args[0], s))
             out = []
             for s2, m2, val in self.rv_matches(rv, rtime, (s, m), where):
                 conds = []
@@ -497,7 +482,7 @@ class Compiler:
                     return [b]
                 eq = self.conds_mask(None, conds)
             else:
-                x, y = _resolve(args[0], s), _resolve(args[1], s)
+                x, y = resolve(args[0], s), resolve(args[1], s)
                 conds = []
                 r = _unify(x, y, {}, conds) if (_has_reg(x) or _has_reg(y)) else None
                 if r is not None and not r:
@@ -522,7 +507,7 @@ class Compiler:
             return out + self.inline(term, self.an.static.get(key, ()), b, where)
         if key in self.an.static_rv:
             return [(s2, m2) for s2, m2, _ in self.rv_matches(term, None, b, where)]
-        if key in self.an.pure_static and not _has_reg(_resolve(term, s)):
+        if key in self.an.pure_static and not _has_reg(resolve(term, s)):
             return self.static_call(term, b, where)
         return self.inline(term, self.an.static.get(key, ()), b, where)
 
@@ -559,7 +544,7 @@ class Compiler:
         """Unfold a deterministic predicate: the union of its clauses' branches. A ground call is
         computed once per plan (its mask is memoised)."""
         s, m = b
-        ground = _resolve(term, s)
+        ground = resolve(term, s)
         if is_ground(ground) and not _has_reg(ground):
             k = ("det", layer, ground)
             if k not in self.memo:
@@ -576,7 +561,7 @@ class Compiler:
         self.active.append(key)
         try:
             s, m = b
-            call = _resolve(term, s)
+            call = resolve(term, s)
             out = []
             for c in self.with_action(clauses):
                 if c.dist is not None or not _may_match(c.head, call):
@@ -597,7 +582,7 @@ class Compiler:
     def static_call(self, term, b, where, builtin=False):
         """A goal independent of random values, answered once by the Prolog prover."""
         s, m = b
-        goal = _resolve(term, s)
+        goal = resolve(term, s)
         if _has_reg(goal):
             raise VectorizeError(f"{where}: {term.functor}/{len(term.args)} is called with a random value "
                                  "as argument; the vectorised engine needs it ground")
@@ -622,7 +607,7 @@ class Compiler:
         for s, m in self.split(term, b, where, only_sym=True):
             vals = []
             for i, a in enumerate(term.args):
-                a = _resolve(a, s)
+                a = resolve(a, s)
                 if isinstance(a, Reg):
                     vals.append(a)
                 elif isinstance(a, Num):
@@ -655,7 +640,7 @@ class Compiler:
         for v in term_vars(_unwrap(term)):
             nxt = []
             for s, m in branches:
-                x = _walk(v, s)
+                x = deref(v, s)
                 if not isinstance(x, Reg) or (only_sym and x.kind == "num"):
                     nxt.append((s, m))
                     continue
@@ -678,7 +663,7 @@ class Compiler:
         key = functor_key(rv)
         out = []
         for s, m in self.split(rv, b, where):
-            pat = _resolve(rv, s)
+            pat = resolve(rv, s)
             grounds = [pat] if is_ground(pat) else [g for g in self.enumerate(layer, key) if _unify(pat, g, {}, []) is not None]
             for g in grounds:
                 s2 = _unify(pat, g, s, [])
@@ -713,7 +698,7 @@ class Compiler:
                 found = []
                 for c, s, _m in self.clause_branches(src, None):
                     for s2, _m2 in self.split(c.head, (s, None), c.where):
-                        g = _resolve(c.head, s2)
+                        g = resolve(c.head, s2)
                         if not is_ground(g):
                             v = [x for x in term_vars(g)][0]
                             raise DCError(f"{c.where}: head {g} is not ground: variable {_user_var(v)} is not bound by the body")
@@ -906,11 +891,11 @@ class Compiler:
                     R[ei] = np.full(E.n, float(eng.code(v)))
             self.emit(op)
         if name == "val":
-            v = _walk(args[0], s)
+            v = deref(args[0], s)
             if isinstance(v, Struct) and bi.is_arith_op(v.functor, len(v.args)):
                 v = self._num_term(self.arith(v, s, where))
             else:
-                v = _resolve(v, s)
+                v = resolve(v, s)
             if not isinstance(v, Reg) and not is_ground(v):
                 raise DCError(f"{where}: val({v}) is not ground")
             params = (v,)
@@ -960,7 +945,7 @@ class Compiler:
                 R[oi] = table[bi.sample_index(ps, E.rng, E.n)]
             self.emit(op, [i for _j, i in pregs])
             return o, params, None
-        if name == "gaussian" and isinstance(_walk(args[0], s), LList):
+        if name == "gaussian" and isinstance(deref(args[0], s), LList):
             raise VectorizeError(f"{where}: multivariate gaussian is not vectorised (use the reference engine)")
         params = [self.arith(a, s, where) for a in args]
         relevant = _CHECKED_PARAMS.get(name, ())
@@ -1022,7 +1007,7 @@ class Compiler:
         self.emit(op, [i for _j, i in pregs] + ([] if mi is None else [mi]))
 
     def finite_parts(self, name, args, s, where, mask=None):
-        lst = _resolve(args[0], s)
+        lst = resolve(args[0], s)
         if name == "bool":
             p = self.arith(args[0], s, where)
             probs, values = [p, (1 - p) if not isinstance(p, Reg) else self.fn(np.subtract, [1.0, p])], [Atom("true"), Atom("false")]
@@ -1254,7 +1239,7 @@ class VectorEngine:
         for key_, cs in sorted(self.an.trans.items()):
             for rc, s, m in cp.clause_branches(cs, None):
                 for s2, m2 in cp.split(rc.head, (s, m), rc.where):
-                    g = _resolve(rc.head, s2)
+                    g = resolve(rc.head, s2)
                     if not is_ground(g):
                         v = term_vars(g)[0]
                         raise DCError(f"{rc.where}: head {g} is not ground: variable {_user_var(v)} is not bound by the body")
@@ -1604,7 +1589,7 @@ class VectorEngine:
             table: dict = {}
             for s, m in cp.solve((lit,), [({}, None)], "applicable"):
                 for s2, m2 in cp.split(a, (s, m), "applicable"):
-                    g = _resolve(a, s2)
+                    g = resolve(a, s2)
                     if not is_ground(g):
                         raise DCError(f"applicable: {pattern} leaves the action {g} unbound")
                     table.setdefault(g, []).append(m2)
