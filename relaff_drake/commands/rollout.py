@@ -21,7 +21,7 @@ def check_actions(program, actions) -> list:
     from relaff_drake.dc.check import walk
     from relaff_drake.dc.parser import parse_single
     from relaff_drake.dc.reference import unify
-    from relaff_drake.dc.terms import Struct, is_ground
+    from relaff_drake.dc.terms import Struct, is_ground, term_atoms
 
     patterns = []
     for c in program.clauses:
@@ -31,9 +31,9 @@ def check_actions(program, actions) -> list:
                     patterns.append(term.args[0])
     constants = set()
     for c in program.clauses:
-        _atoms(c.head, constants)
+        term_atoms(c.head, constants)
         for g in c.body:
-            _atoms(g, constants)
+            term_atoms(g, constants)
     terms = []
     for a in actions:
         t = parse_single(a, f"action {a!r}")
@@ -41,26 +41,11 @@ def check_actions(program, actions) -> list:
             raise UserError(f"action {a!r} is not ground")
         if not any(unify(t, p, {}) is not None for p in patterns):
             raise UserError(f"action {a!r} matches no action(...) in {program.clauses[0].source if program.clauses else 'the program'}")
-        unknown = sorted(x.name for x in _atoms(t, set()) - constants)
+        unknown = sorted(x.name for x in term_atoms(t, set()) - constants)
         if unknown:
             raise UserError(f"action {a!r}: unknown constant(s) {', '.join(unknown)} (not in the program or scene)")
         terms.append(t)
     return terms
-
-
-def _atoms(term, out: set) -> set:
-    from relaff_drake.dc.terms import Atom, LList, Struct, Timed
-    if isinstance(term, Atom):
-        out.add(term)
-    elif isinstance(term, Struct):
-        for a in term.args:
-            _atoms(a, out)
-    elif isinstance(term, LList):
-        for a in term.items:
-            _atoms(a, out)
-    elif isinstance(term, Timed):
-        _atoms(term.term, out)
-    return out
 
 
 def run(args) -> int:

@@ -121,6 +121,22 @@ def term_vars(term, out: list | None = None) -> list:
     return out
 
 
+def term_atoms(term, out: set | None = None) -> set:
+    """The atoms (constants) occurring in ``term``, added to ``out``."""
+    out = set() if out is None else out
+    if isinstance(term, Atom):
+        out.add(term)
+    elif isinstance(term, Struct):
+        for a in term.args:
+            term_atoms(a, out)
+    elif isinstance(term, LList):
+        for a in term.items:
+            term_atoms(a, out)
+    elif isinstance(term, Timed):
+        term_atoms(term.term, out)
+    return out
+
+
 def rename(term, mapping: dict):
     """A copy of ``term`` with every variable replaced by a fresh one (consistently via ``mapping``);
     ``_`` becomes a new variable at each occurrence."""
