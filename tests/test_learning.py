@@ -263,3 +263,41 @@ def test_interval_variance_is_the_student_t_predictive_interval():
     assert interval_variance(few, 1.0) == pytest.approx(want)
     many = LinearGaussian(7.0, (0.5, 0.0), 0.4, 5000)
     assert interval_variance(many, None) == pytest.approx(0.4, rel=0.01)  # the ML variance
+
+
+def test_secondary_clause_variance_grows_with_the_leverage_of_its_point(tmp_path):
+    from relaff_drake.dc.parser import parse_single
+    from relaff_drake.learning.validation import make_engine
+    from relaff_drake.scene import Scene, SceneObject
+
+    rng = np.random.default_rng(41)
+    y = rng.uniform(-5, 5, (12, 2))
+    fit = fit_linear_gaussian(1.0 + y @ [0.5, -0.2] + rng.normal(0, 0.3, 12), y)
+    design = np.column_stack([np.ones(12), y])
+    far = np.array([[20.0, 0.0]])
+    want = np.array([1.0, 20.0, 0.0]) @ np.linalg.inv(design.T @ design) @ np.array([1.0, 20.0, 0.0])
+    assert fit.leverage(far)[0] == pytest.approx(want)
+    assert np.mean(fit.leverage(y)) == pytest.approx(3 / 12)  # the average leverage is p/n
+
+    # A sparse pair's clause, written and run: its samples' variance is noise x (1 + leverage).
+    rows = synthetic_rows(TAP10, 40, seed=42)
+    model = learn(rows, truth=True)
+    text = write_program(model, tmp_path / "m.dc", "test")
+    assert "Var is " in text
+    right = model.actions[("tap", 10.0, "right")].pairs[("sprism", "sprism")].displX
+    left = model.actions[("tap", 10.0, "left")].pairs[("sprism", "sprism")].displX
+    assert left.dist.leverage(np.array([[-6.0, 2.0]])) == pytest.approx(right.dist.leverage(np.array([[6.0, 2.0]])))
+    from relaff_drake.dc.program import Program
+
+    levs = []
+    for dx in (5.0, 13.0):  # the region's two ends
+        program = Program.from_file(tmp_path / "m.dc")
+        program.add_scene(Scene((SceneObject("o1", "sprism_a", 0.0, 40.0),
+                                 SceneObject("o2", "sprism_a", dx, 40.0)), source="test"))
+        eng = make_engine(program, "vectorized", "tap(o1,right,10)")
+        parts = eng.step(eng.prior(4000, np.random.default_rng(43)), "tap(o1,right,10)", np.random.default_rng(44))
+        vals, _, _ = eng.value(parts, parse_single("coordX(o2):t", "term"), np.random.default_rng(45))
+        h = right.dist.leverage(np.array([[dx, 0.0]]))[0]
+        assert np.var(vals) == pytest.approx(right.noise_variance * (1 + h), rel=0.1)
+        levs.append(1 + h)
+    assert max(levs) > 1.25 * min(levs)  # so the check above tells the leverage from a constant

@@ -38,11 +38,23 @@ def _linear(c0: float, cx: float, cy: float) -> str:
     return out
 
 
+def _leverage_variance(fit: EffectFit) -> str:
+    """The clause's predictive variance at its (DX, DY): noise x (1 + x^T (X^T X)^-1 x), the
+    leverage written as a sum of squares of the fit's leverage rows."""
+    squares = " + ".join(f"({_linear(*r)}) ** 2" for r in fit.dist.leverage_rows)
+    return f"{num(fit.noise_variance)} * (1 + {squares})"
+
+
 def _fit_comment(fit: EffectFit, what: str) -> str:
     d = fit.dist
     sd = math.sqrt(d.variance)
     nu = degrees_of_freedom(d, fit.prior_variance)
-    written = f"written variance {num(fit.variance)} (Student-t predictive, {nu} dof, as a Gaussian of equal 95% interval"
+    if fit.noise_variance is not None:
+        written = (f"variance Var: Student-t predictive, {nu} dof, as a Gaussian of equal 95% interval, "
+                   f"{num(fit.noise_variance)} x (1 + leverage x^T (X^T X)^-1 x at DX, DY; at the average "
+                   f"leverage p/n: {num(fit.variance)}")
+    else:
+        written = f"written variance {num(fit.variance)} (Student-t predictive, {nu} dof, as a Gaussian of equal 95% interval"
     written += f"; shrunk towards the action's pooled {num(fit.prior_variance)})" if fit.prior_variance is not None else ")"
     if fit.source == PRIOR_SEC:
         return (f"% {what}: {PRIOR_SEC}; variance {num(fit.variance)}: the guess {num(fit.prior_variance)} "
@@ -79,9 +91,13 @@ def _pair_clauses(am: ActionModel, main: str, sec: str, pm: PairModel, act: str)
             continue
         c0, cx, cy = fit.dist.intercept, *fit.dist.weights
         out.append(_fit_comment(fit, f"{var} of the secondary {sec}, main {main}, inside approx_ok"))
+        if fit.noise_variance is None:
+            var_arg, var_goal = num(fit.variance), ""
+        else:
+            var_arg, var_goal = "Var", f"\n    Var is {_leverage_variance(fit)},"
         out.append(
-            f"{var}(S):t ~ gaussian(Mu, {num(fit.variance)}) := action({act}), shape(M, {main}), "
-            f"shape(S, {sec}),\n    S \\= M, distX(M, S):t ~= DX, distY(M, S):t ~= DY, {ok},\n"
+            f"{var}(S):t ~ gaussian(Mu, {var_arg}) := action({act}), shape(M, {main}), "
+            f"shape(S, {sec}),\n    S \\= M, distX(M, S):t ~= DX, distY(M, S):t ~= DY, {ok},{var_goal}\n"
             f"    Mu is {_linear(c0, cx, cy)}."
         )
     r = pm.region

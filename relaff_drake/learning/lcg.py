@@ -29,6 +29,9 @@ class LinearGaussian:
     weights: tuple[float, ...]
     variance: float
     n: int  # samples it was fitted on (0 for a generated/mirrored one: see its source)
+    # Rows r_i with x^T (X^T X)^-1 x = sum_i (r_i . [1, y])^2 (a Cholesky factor of the fit's
+    # (X^T X)^-1): the leverage of parents y, which makes a prediction's parameter uncertainty.
+    leverage_rows: tuple[tuple[float, ...], ...] | None = None
 
     @property
     def n_params(self) -> int:
@@ -39,6 +42,11 @@ class LinearGaussian:
         if not self.weights:
             return self.intercept if y is None else np.full(len(y), self.intercept)
         return self.intercept + np.asarray(y, float) @ np.asarray(self.weights)
+
+    def leverage(self, y: np.ndarray) -> np.ndarray:
+        """x^T (X^T X)^-1 x for parents ``y`` (N, len(weights)), x = [1, y]."""
+        z = np.column_stack([np.ones(len(y)), np.asarray(y, float)])
+        return np.sum((z @ np.asarray(self.leverage_rows).T) ** 2, axis=1)
 
 
 def required_samples(n_params: int) -> int:
@@ -69,7 +77,7 @@ def degrees_of_freedom(fit: LinearGaussian, prior_variance: float | None) -> int
     return max(k + fit.n - (1 + len(fit.weights)), 1)
 
 
-def interval_variance(fit: LinearGaussian, prior_variance: float | None) -> float:
+def interval_variance(fit: LinearGaussian, prior_variance: float | None, leverage: float | None = None) -> float:
     """The variance to write so that the clause's 95% interval is the fit's Student-t predictive one.
 
     With the variance itself estimated from few samples, a new sample's predictive distribution is
@@ -78,10 +86,14 @@ def interval_variance(fit: LinearGaussian, prior_variance: float | None) -> floa
     (k + n) / (k + n - p)) times (1 + p/n), p/n the average leverage x^T (X^T X)^-1 x of the fit's
     own points. DC writes Gaussians, so the written variance is that scale^2 times
     (t_0.975 / z_0.975)^2: equal central 95% intervals (with 8 samples and 3 weights, 1.72 x).
+    ``leverage``: x^T (X^T X)^-1 x of one point instead of the average p/n (0: the noise alone).
     """
     k = PRIOR_PSEUDO_SAMPLES if prior_variance is not None else 0
     nu = degrees_of_freedom(fit, prior_variance)
+    p = 1 + len(fit.weights)
     unbiased = predictive_variance(fit, prior_variance) * (k + fit.n) / nu
+    if leverage is not None:
+        unbiased *= (1.0 + leverage) / (1.0 + p / fit.n)
     return max(unbiased * t_interval_factor(nu), MIN_VARIANCE)
 
 
@@ -119,5 +131,8 @@ def fit_linear_gaussian(x: np.ndarray, y: np.ndarray) -> LinearGaussian | None:
     if rank < k + 1 or sv[-1] < 1e-6 * sv[0]:
         return None
     resid = x - design @ coef
+    # (X^T X)^-1 = L L^T, so x^T (X^T X)^-1 x = |L^T x|^2: the rows of L^T.
+    chol = np.linalg.cholesky(np.linalg.inv(design.T @ design))
     return LinearGaussian(float(coef[0]), tuple(float(c) for c in coef[1:]),
-                          max(float(np.mean(resid**2)), MIN_VARIANCE), len(x))
+                          max(float(np.mean(resid**2)), MIN_VARIANCE), len(x),
+                          tuple(tuple(float(c) for c in row) for row in chol.T))

@@ -59,6 +59,9 @@ class EffectFit:
     source: str  # OWN, POOL_*, or MIRROR
     variance: float = float("nan")  # written into the clause
     prior_variance: float | None = None  # the action's pooled ML variance it was shrunk towards
+    # A linear clause's variance at zero leverage: the written one is this x (1 + leverage at the
+    # clause's (distX, distY)); ``variance`` is then its value at the average leverage p/n.
+    noise_variance: float | None = None
 
 
 @dataclass(frozen=True)
@@ -228,11 +231,15 @@ def _fit_secondary(kind: str, main: str, sec: str, region: RegionFit, levels, ax
         if fit is None:
             continue
         c0, cx, cy = frame.linear_to_raw(fit.intercept, fit.weights[0], fit.weights[1])
-        raw = LinearGaussian(c0, (cx, cy), fit.variance, fit.n)
+        # [1, u, v] = A [1, distX, distY]; the leverage rows carry over as R A.
+        to_uv = np.array([(1.0, 0.0, 0.0), frame.linear_to_raw(0.0, 1.0, 0.0), frame.linear_to_raw(0.0, 0.0, 1.0)])
+        rows = tuple(tuple(float(c) for c in r) for r in np.asarray(fit.leverage_rows) @ to_uv)
+        raw = LinearGaussian(c0, (cx, cy), fit.variance, fit.n, rows)
         # The pool over all pairs is the prior's own data: shrinking it towards itself would count
         # its samples twice (and their degrees of freedom).
         own_prior = None if source == POOL_ALL else prior
-        return EffectFit(raw, n_own, source, interval_variance(raw, own_prior), own_prior)
+        return EffectFit(raw, n_own, source, interval_variance(raw, own_prior), own_prior,
+                         interval_variance(raw, own_prior, leverage=0.0))
     return None
 
 
@@ -317,7 +324,9 @@ def _mirror_effect(fit: EffectFit | None, axis: int) -> EffectFit | None:
         return replace(fit, dist=replace(d, intercept=mean), source=MIRROR)
     c0, cx, cy = d.intercept, *d.weights
     new = (-c0, cx, -cy) if axis == 0 else (c0, -cx, cy)
-    return replace(fit, dist=LinearGaussian(new[0], (new[1], new[2]), d.variance, d.n), source=MIRROR)
+    # The leverage depends on the parents only: DX changes sign.
+    rows = None if d.leverage_rows is None else tuple((a, -b, c) for a, b, c in d.leverage_rows)
+    return replace(fit, dist=LinearGaussian(new[0], (new[1], new[2]), d.variance, d.n, rows), source=MIRROR)
 
 
 def mirror_action(am: ActionModel) -> ActionModel:
