@@ -42,7 +42,8 @@ POOL_ALL = "pooled over all shape pairs of the action"
 POOL_MAIN_ALL = "pooled over all main shapes of the action"
 PRIOR = "prior: contact geometry (too few samples to learn)"
 PRIOR_SEC = "prior: carried to the end of the main object's travel (too few interacting samples)"
-# The prior clause's variance: the main object's along the stroke plus this much for the contact.
+# The prior clause's guessed variance (its inverse-gamma prior, checked on data in _prior_secondary):
+# the main object's along the stroke plus this much for the contact.
 PRIOR_CONTACT_VARIANCE = 1.0
 MIRROR = "mirror of the right arm"
 
@@ -52,7 +53,7 @@ ActionKey = tuple[str, float, str]  # (kind, param, arm)
 @dataclass(frozen=True)
 class EffectFit:
     """One fitted clause: its ML distribution (weights on (distX, distY) for the secondary), the
-    predictive variance written into the clause (lcg.predictive_variance), and its origin."""
+    predictive variance written into the clause (lcg.interval_variance), and its origin."""
 
     dist: LinearGaussian
     n_own: int  # samples of this exact configuration (for the secondary: inside its region)
