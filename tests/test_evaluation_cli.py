@@ -1,6 +1,5 @@
 """`relaff eval` and `relaff report` as a user runs them."""
 
-import importlib.util
 import json
 
 import pytest
@@ -19,15 +18,14 @@ def scene_list(tmp_path):
     return path
 
 
-@pytest.mark.parametrize("world, missing", [("physics", "diagrams.closed_loop:run_episode"),
-                                            ("model", "planning.model_world:run_episode")])
-def test_eval_refuses_until_the_loop_exists(scene_list, tmp_path, capsys, world, missing):
-    try:
-        found = importlib.util.find_spec(missing.split(":")[0]) is not None
-    except ModuleNotFoundError:
-        found = False
-    if found:  # the loop has landed (running it is the slow tests' job): this refusal no longer applies
-        pytest.skip(f"{missing} exists now")
+@pytest.mark.parametrize("world", ["physics", "model"])
+def test_eval_refuses_when_the_loop_is_missing(scene_list, tmp_path, capsys, monkeypatch, world):
+    # Both loops exist (running them is the slow tests' job); a broken install or a missing loop
+    # module must still be refused before anything runs, naming what is missing.
+    from relaff_drake.evaluation import loops
+
+    missing = "no_such_loop_module:run_episode"
+    monkeypatch.setitem(loops.LOOPS, world, missing)
     out = tmp_path / "run"
     code = main(["eval", "--scenes", str(scene_list), "--world", world, "--out", str(out)])
     err = capsys.readouterr().err

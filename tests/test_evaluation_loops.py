@@ -1,27 +1,15 @@
-"""The real loops behind `relaff eval` (issue 6), through the harness: skipped until they exist."""
+"""The real loops behind `relaff eval` (issue 6), through the harness."""
 
-import importlib
 from pathlib import Path
 
 import pytest
 
-from relaff_drake.evaluation.loops import LOOPS, resolve_episode_fn
+from relaff_drake.evaluation.loops import resolve_episode_fn
 from relaff_drake.evaluation.runner import RunConfig, run_episodes
 from relaff_drake.evaluation.scenegen import GenerationSpec, generate_scenes
 
 # The planning issue's hand-checked paper-style model, so these tests need no learned default.
 MODEL = str(Path(__file__).resolve().parent / "fixtures" / "planner" / "paper_model.dc")
-
-
-def loop_or_skip(world):
-    module = LOOPS[world].split(":")[0]
-    try:
-        importlib.import_module(module)
-    except ModuleNotFoundError as e:
-        if e.name and module.startswith(e.name):
-            pytest.skip(f"{LOOPS[world]} is not built yet (issue 6)")
-        raise
-    return resolve_episode_fn(world)
 
 
 def strip_times(records):
@@ -34,7 +22,7 @@ def small_list():
 
 
 def test_model_world_is_deterministic_under_a_seed(small_list, tmp_path):
-    fn = loop_or_skip("model")
+    fn = resolve_episode_fn("model")
     config = RunConfig(seed=3, world="model", perception="truth", model=MODEL)
     a = run_episodes(small_list, fn, tmp_path / "a", config=config, workers=1, progress=False)
     b = run_episodes(small_list, fn, tmp_path / "b", config=config, workers=1, progress=False)
@@ -44,7 +32,7 @@ def test_model_world_is_deterministic_under_a_seed(small_list, tmp_path):
 
 @pytest.mark.slow
 def test_physics_loop_runs_through_the_harness(small_list, tmp_path):
-    fn = loop_or_skip("physics")
+    fn = resolve_episode_fn("physics")
     recs = run_episodes(small_list[:1], fn, tmp_path, config=RunConfig(seed=1, perception="truth", model=MODEL),
                         workers=1, progress=False)
     assert recs[0]["status"] == "ok", recs[0]["error"]
