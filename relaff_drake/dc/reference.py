@@ -500,6 +500,16 @@ class ReferenceEngine:
                         st.facts.add(resolve(c.head, s))
         return st, w.logw
 
+    def _query_world(self, st: State, rng, ev) -> tuple[World, float]:
+        """The current time's same-time variables built on ``st`` with evidence applied, and the
+        world's log-weight (-inf where evidence names a same-time variable the world leaves undefined)."""
+        same = set(self.an.same)
+        w = self._world(st, None, rng, ev, lambda c: c.key in same)
+        for (layer, g) in ev:
+            if layer == "c" and functor_key(g) in same and g not in w.cur_rv:
+                return w, -np.inf
+        return w, w.logw
+
     def _world(self, st: State, action, rng, evidence, apply_ev) -> World:
         cur = {k: [c for c in cs if c.dist is None] for k, cs in self.an.same.items()}
         w = World(st, {k: v for k, v in cur.items() if v}, action=action)
@@ -546,14 +556,9 @@ class ReferenceEngine:
         body = _as_body(body)
         _check_time0(body, parts)
         ev = _evidence_keys(evidence)
-        same = set(self.an.same)
         res, lw = np.zeros(len(parts.states), bool), np.zeros(len(parts.states))
         for i, st in enumerate(parts.states):
-            w = self._world(st, None, rng, ev, lambda c: c.key in same)
-            lw[i] = w.logw
-            for (layer, g) in ev:
-                if layer == "c" and functor_key(g) in same and g not in w.cur_rv:
-                    lw[i] = -np.inf
+            w, lw[i] = self._query_world(st, rng, ev)
             if parts.log_weights[i] + lw[i] > -np.inf:  # a world the evidence excludes is not looked at
                 res[i] = any(True for _ in Prover(self.an, w).solve(body, {}, "query"))
         return res, lw
@@ -566,14 +571,9 @@ class ReferenceEngine:
         rv, time = literal_time(term)
         _check_time0((term,), parts)
         ev = _evidence_keys(evidence)
-        same = set(self.an.same)
         vals, dfn, lw = np.zeros(len(parts.states)), np.zeros(len(parts.states), bool), np.zeros(len(parts.states))
         for i, st in enumerate(parts.states):
-            w = self._world(st, None, rng, ev, lambda c: c.key in same)
-            lw[i] = w.logw
-            for (layer, g) in ev:
-                if layer == "c" and functor_key(g) in same and g not in w.cur_rv:
-                    lw[i] = -np.inf
+            w, lw[i] = self._query_world(st, rng, ev)
             table = w.static_rv if time is None else {**st.rv, **w.cur_rv}
             if rv in table and parts.log_weights[i] + lw[i] > -np.inf:
                 v = table[rv]
