@@ -910,19 +910,24 @@ class Compiler:
             kind = "num" if all(isinstance(v, Num) for v in values) else "sym"
             table = np.array([float(v.value) if kind == "num" else float(self.eng.code(v)) for v in values])
             params = tuple(probs) + tuple(values)
+            # probabilities that are random values are read from their registers at run time
+            pregs = [(j, p.i) for j, p in enumerate(probs) if isinstance(p, Reg)]
+
+            def current_probs(R):
+                ps = list(probs)
+                for j, i in pregs:
+                    ps[j] = R[i]
+                return ps
+
             if ev_val is not None:
                 ev_val.kind = kind
                 ev_val.support = tuple(values)
                 ei = ev_val.i
                 o = self.reg("num")
                 oi = o.i
-                pregs = [(j, p.i) for j, p in enumerate(probs) if isinstance(p, Reg)]
-                pbase = list(probs)
 
                 def op(R, E):
-                    ps = list(pbase)
-                    for j, i in pregs:
-                        ps[j] = R[i]
+                    ps = current_probs(R)
                     x = R[ei]
                     tot = 0.0
                     for q, v in zip(ps, table):
@@ -935,13 +940,9 @@ class Compiler:
                 return values[0], params, None
             o = self.reg(kind, tuple(values))
             oi = o.i
-            pregs = [(j, p.i) for j, p in enumerate(probs) if isinstance(p, Reg)]
-            pbase = list(probs)
 
             def op(R, E):
-                ps = list(pbase)
-                for j, i in pregs:
-                    ps[j] = R[i]
+                ps = current_probs(R)
                 R[oi] = table[bi.sample_index(ps, E.rng, E.n)]
             self.emit(op, [i for _j, i in pregs])
             return o, params, None
