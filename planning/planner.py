@@ -34,6 +34,10 @@ from planning.domain import Domain
 
 DEFAULT_EPISODES = 1000
 DEFAULT_HORIZON = 4
+# "flat": Algorithm 1 (this module, the default); "search": the open-loop search of
+# planning/sequence_search.py (Q from each first action's best continuation, not a random one).
+PLANNERS = ("flat", "search")
+DEFAULT_PLANNER = "flat"
 
 
 @dataclass
@@ -52,7 +56,9 @@ class PlanResult:
         q_stderr: the standard error of each Q estimate.
         goal_holds: the goal already holds in the start state (weighted majority of its particles).
         seconds: wall time of the planning step.
-        episodes, horizon: N_e and d.
+        episodes, horizon: N_e and d (for the open-loop search: samples per sequence and d).
+        plan: the whole sequence the best first action starts, when the planner has one (the
+            open-loop search of planning/sequence_search.py); () for Algorithm 1.
     """
 
     q: dict[str, float]
@@ -64,6 +70,7 @@ class PlanResult:
     seconds: float = 0.0
     episodes: int = DEFAULT_EPISODES
     horizon: int = DEFAULT_HORIZON
+    plan: tuple[str, ...] = ()
 
     def to_json(self) -> dict:
         """The CLI's JSON: {"q": {...}, "best": ..., "p_goal": ..., "seconds": ...}."""
@@ -181,6 +188,24 @@ def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DE
     se = dict(zip(names, ses.tolist()))
     best = max(p, key=lambda a: (q[a], p[a]))  # equal Q: the likelier to reach the goal, then action order
     return PlanResult(q, best, p[best], p, se, goal_holds, time.perf_counter() - t0, episodes, horizon)
+
+
+def plan_with(planner: str, domain: Domain, start: ParticleSet | None = None, *,
+              episodes: int = DEFAULT_EPISODES, horizon: int = DEFAULT_HORIZON,
+              rng: np.random.Generator | int = 0, first_actions=None) -> PlanResult:
+    """One planning step with the planner named ``planner`` (PLANNERS). ``episodes`` is N_e for
+    "flat"; "search" follows every sequence on its own sample count (sequence_search.DEFAULT_SAMPLES).
+
+    Raises:
+        ValueError: an unknown planner name.
+    """
+    if planner == "flat":
+        return plan(domain, start, episodes=episodes, horizon=horizon, rng=rng, first_actions=first_actions)
+    if planner == "search":
+        from planning.sequence_search import plan_open_loop  # it imports this module
+
+        return plan_open_loop(domain, start, horizon=horizon, rng=rng, first_actions=first_actions)
+    raise ValueError(f"unknown planner {planner!r}; planners: {', '.join(PLANNERS)}")
 
 
 def _keep(ps: ParticleSet, live: np.ndarray, mask: np.ndarray) -> tuple[ParticleSet, np.ndarray]:

@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections import defaultdict
 from pathlib import Path
 
+import numpy as np
+
 from relaff_drake.errors import UserError
 
 
@@ -39,6 +41,40 @@ def load_arm_reach():
     return arm_reach(partial(reachable, maps=maps))
 
 
+# --solvable: samples per candidate sequence; enough that p >= 0.8 is not one lucky draw
+SOLVABLE_SAMPLES = 16
+
+
+def load_solvable(spec, model: str | None, threshold: float):
+    """The robot-solvability test of ``--solvable``: an open-loop search on the learned program, with
+    the robot's action spaces, for a plan of at most ``spec.max_actions`` actions that reaches the
+    goal with probability >= ``threshold`` (planning/sequence_search.py). Seeded per scene name, so
+    the same list comes out every time.
+
+    Raises:
+        UserError: planning cannot be imported, or the model or the maps are missing.
+    """
+    import zlib
+
+    try:
+        from planning.domain import build_domain, model_path
+        from planning.goals import load_goal
+        from planning.sequence_search import shortest_plan
+    except ImportError as e:
+        raise UserError(f"--solvable needs the planning package ({e})") from None
+    model_file = model_path(model)
+    goals = {}
+
+    def solvable(scene) -> bool:
+        goal = goals.setdefault(scene.goal, load_goal(scene.goal))
+        domain = build_domain(scene, goal, model_file)
+        rng = np.random.default_rng([spec.seed, zlib.crc32(scene.name.encode())])
+        found = shortest_plan(domain, depth=spec.max_actions, samples=SOLVABLE_SAMPLES, threshold=threshold, rng=rng)
+        return found.sequence is not None
+
+    return solvable
+
+
 def add_arguments(parser) -> None:
     parser.add_argument("--goals", default="1,2,3,4", help="goals 1-4, comma-separated (default 1,2,3,4)")
     parser.add_argument("--objects", default="2,3,6", help="numbers of objects per scene (default 2,3,6)")
@@ -49,17 +85,34 @@ def add_arguments(parser) -> None:
     parser.add_argument("--shapes", default="sprism,bprism", help="shapes to draw (default sprism,bprism)")
     parser.add_argument("--reachable", action="store_true",
                         help="keep only scenes whose every object some arm can reach (needs the IK reachability maps)")
+    parser.add_argument("--solvable", action="store_true",
+                        help="keep only scenes the robot has a plan for within --max-actions: an open-loop search on "
+                             "the learned model with the IK action spaces (implies --reachable)")
+    parser.add_argument("--solvable-p", type=float, default=0.8, metavar="P",
+                        help="--solvable: the probability the robot's best plan must reach the goal with (default 0.8: "
+                             "a scene a person would set as solvable, not one that takes luck)")
+    parser.add_argument("--model", default=None,
+                        help="the affordance program --solvable searches with (default models/affordances/default.dc)")
     parser.add_argument("--out", required=True, help="the scene list to write (JSON)")
 
 
 def run(args) -> int:
-    from relaff_drake.evaluation.scenegen import GenerationSpec, generate_scenes
+    from tqdm import tqdm
+
+    from relaff_drake.evaluation.scenegen import GenerationSpec, generate_scene
     from relaff_drake.scene import load_scene_list, save_scene_list
 
     spec = GenerationSpec(goals=_int_list(args.goals, "--goals"), objects=_int_list(args.objects, "--objects"),
                           configs=args.configs, seed=args.seed, max_actions=args.max_actions,
                           shapes=tuple(s.strip() for s in args.shapes.split(",")))
-    made = generate_scenes(spec, load_arm_reach() if args.reachable else None)
+    reach = load_arm_reach() if args.reachable or args.solvable else None
+    if not 0.0 < args.solvable_p <= 1.0:
+        raise UserError(f"--solvable-p must be in (0, 1], got {args.solvable_p}")
+    solvable = load_solvable(spec, args.model, args.solvable_p) if args.solvable else None
+    cells = [(g, n, c) for g in spec.goals for n in spec.objects for c in range(spec.configs)]
+    # the order of generate_scenes; a bar because --solvable searches every candidate (~1-3 s each)
+    made = [generate_scene(g, n, c, spec, reach, solvable)
+            for g, n, c in tqdm(cells, desc="scenes", unit="scene", disable=solvable is None)]
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     save_scene_list([s for s, _ in made], out)

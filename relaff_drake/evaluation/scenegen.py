@@ -8,6 +8,13 @@ either way; a push 15 or 25 cm away from the robot), with no secondary effects a
 limits. It is the count a person placing the objects by hand would make; the planner's real
 difficulty shows in the evaluation itself.
 
+That count ignores which arm reaches where, occlusion, and which way each arm taps, so some scenes
+it accepts have no plan the robot could carry out (an object only the right arm reaches that must
+move right). `relaff scenes --solvable` therefore also asks the robot's own domain: a scene is kept
+only when an open-loop search on the learned program (planning/sequence_search.py) finds a sequence
+within the budget that reaches the goal with probability >= 0.5. The hook is passed in by the
+command layer, so this core module imports no upper layer.
+
 Every scene is built as a scene-format.md dict and validated by `relaff_drake.scene.parse_scene`
 (on the table, no overlaps). Each configuration draws from its own generator seeded by
 (seed, goal, objects, index), so asking for more configurations keeps the first ones unchanged.
@@ -153,11 +160,15 @@ def _separated(scene: Scene) -> bool:
 
 
 def generate_scene(goal: int, n: int, index: int, spec: GenerationSpec,
-                   reach: Callable[[SceneObject], bool] | None = None) -> tuple[Scene, int]:
+                   reach: Callable[[SceneObject], bool] | None = None,
+                   solvable: Callable[[Scene], bool] | None = None) -> tuple[Scene, int]:
     """One starting configuration and its idealised action count.
 
     Args:
         reach: when given, every object must pass it (e.g. lie in some arm's action space).
+        solvable: when given, the scene must pass it too (e.g. the robot has a plan within the
+            budget with its own action spaces and the learned effects; checked last: it is the
+            costly test).
 
     Raises:
         UserError: when no acceptable configuration was found in MAX_TRIES draws.
@@ -185,6 +196,8 @@ def generate_scene(goal: int, n: int, index: int, spec: GenerationSpec,
         stored = [Placed(o.shape, o.x, o.y) for o in scene.objects]
         if estimate_actions(goal, stored, spec.max_actions) != count:
             continue
+        if solvable is not None and not solvable(scene):
+            continue
         return scene, count
     raise UserError(
         f"could not place {n} objects for goal {goal} within {spec.max_actions} actions "
@@ -192,10 +205,10 @@ def generate_scene(goal: int, n: int, index: int, spec: GenerationSpec,
     )
 
 
-def generate_scenes(spec: GenerationSpec, reach: Callable[[SceneObject], bool] | None = None
-                    ) -> list[tuple[Scene, int]]:
+def generate_scenes(spec: GenerationSpec, reach: Callable[[SceneObject], bool] | None = None,
+                    solvable: Callable[[Scene], bool] | None = None) -> list[tuple[Scene, int]]:
     """All scenes of ``spec`` (goal-major, then number of objects, then index) with their counts."""
-    return [generate_scene(g, n, c, spec, reach)
+    return [generate_scene(g, n, c, spec, reach, solvable)
             for g in spec.goals for n in spec.objects for c in range(spec.configs)]
 
 

@@ -1,0 +1,118 @@
+"""The open-loop search (planning/sequence_search.py) on hand-made programs whose answer is known,
+and its two uses: `relaff plan --planner search` and `relaff scenes --solvable`."""
+
+import json
+
+import numpy as np
+import pytest
+
+from planning.planner import plan_with
+from planning.sequence_search import plan_open_loop, shortest_plan
+from relaff_drake.cli import main
+from relaff_drake.evaluation.runner import RunConfig
+from relaff_drake.errors import UserError
+import tests.test_planner as line_world
+from tests.test_planner import make_domain
+
+X_ABOVE_15 = "goal:t := coordX(o1):t ~= X, X > 15."
+
+
+def coin_domain(tmp_path, monkeypatch):
+    """The line world with a coin for a left tap: it moves o1 by +20 half of the time, else not at
+    all; two right taps (+10 each) always reach x > 15."""
+    coin = line_world.LINE_WORLD.replace("displX(O):t ~ val(-10) := action(tap(O, left, 10)).",
+                                         "displX(O):t ~ finite([0.5:20, 0.5:0]) := action(tap(O, left, 10)).")
+    assert coin != line_world.LINE_WORLD
+    monkeypatch.setattr(line_world, "LINE_WORLD", coin)
+    return make_domain(tmp_path, X_ABOVE_15, left_tap="true")
+
+
+def test_shortest_plan_finds_the_two_right_taps(tmp_path):
+    d = make_domain(tmp_path, X_ABOVE_15)
+    r = shortest_plan(d, depth=4, rng=0)
+    assert r.sequence == ("tap(o1,right,10)", "tap(o1,right,10)") and r.p_goal == 1.0
+    assert r.exhaustive and not r.goal_holds
+    # with a budget of one action there is no plan
+    none = shortest_plan(d, depth=1, rng=0)
+    assert none.sequence is None and none.length is None and none.p_goal == 0.0
+
+
+def test_shortest_plan_when_the_goal_holds_or_cannot_hold(tmp_path):
+    assert shortest_plan(make_domain(tmp_path, "goal:t := coordX(o1):t ~= X, X < 5."), rng=0).sequence == ()
+    r = shortest_plan(make_domain(tmp_path, "goal:t := coordX(o1):t ~= X, X > 1000."), depth=3, rng=0)
+    assert r.sequence is None and r.p_goal == 0.0
+
+
+def test_a_level_beyond_max_sequences_is_subsampled_and_says_so(tmp_path):
+    d = make_domain(tmp_path, "goal:t := coordX(o1):t ~= X, X > 1000.", left_tap="true")
+    r = shortest_plan(d, depth=3, max_sequences=5, rng=0)
+    assert not r.exhaustive and r.sequences <= 15
+
+
+def test_the_threshold_decides_whether_a_coin_flip_is_a_plan(tmp_path, monkeypatch):
+    # one left tap reaches x > 15 with p = 0.5; two right taps reach it surely
+    d = coin_domain(tmp_path, monkeypatch)
+    lucky = shortest_plan(d, depth=2, samples=400, threshold=0.4, rng=1)
+    assert lucky.sequence == ("tap(o1,left,10)",) and lucky.p_goal == pytest.approx(0.5, abs=0.08)
+    sure = shortest_plan(d, depth=2, samples=400, threshold=0.9, rng=1)
+    assert sure.length == 2 and sure.p_goal >= 0.9
+
+
+def test_open_loop_q_is_the_best_continuations_return(tmp_path):
+    # Q = -E[min(T, d + 1)]: the push that strands the object never reaches the goal: -(d + 1)
+    d = make_domain(tmp_path, X_ABOVE_15)
+    r = plan_open_loop(d, horizon=4, rng=0)
+    assert r.q == {"tap(o1,right,10)": -2.0, "push(o1,right,25)": -3.0, "push(o1,left,25)": -5.0}
+    assert r.best == "tap(o1,right,10)" and r.p_goal == 1.0
+    assert r.plan[:2] == ("tap(o1,right,10)", "tap(o1,right,10)")
+    restricted = plan_open_loop(d, horizon=4, rng=0, first_actions=["push(o1,right,25)"])
+    assert list(restricted.q) == ["push(o1,right,25)"] and restricted.best == "push(o1,right,25)"
+
+
+def test_open_loop_weighs_a_coin_against_two_sure_steps(tmp_path, monkeypatch):
+    # horizon 2. Two coins: the goal after 1 action with p .5, after 2 with p .25, never (-3) with
+    # p .25: Q = -1.75. Two right taps: -2 surely. A coin then a right tap: -(.5 * 1 + .5 * 3) = -2.
+    d = coin_domain(tmp_path, monkeypatch)
+    r = plan_open_loop(d, horizon=2, rng=3, rerank_samples=4000)
+    assert r.best == "tap(o1,left,10)" and r.plan == ("tap(o1,left,10)", "tap(o1,left,10)")
+    assert r.q[r.best] == pytest.approx(-1.75, abs=0.05) and r.p_goal == pytest.approx(0.75, abs=0.03)
+    assert r.q["tap(o1,right,10)"] == -2.0
+
+
+def test_plan_with_names_the_planner(tmp_path):
+    d = make_domain(tmp_path, X_ABOVE_15)
+    assert plan_with("flat", d, episodes=20, rng=0).best == plan_with("search", d, rng=0).best
+    with pytest.raises(ValueError, match="unknown planner 'uct'"):
+        plan_with("uct", d)
+    with pytest.raises(UserError, match="planner must be one of"):
+        RunConfig(planner="uct")
+
+
+def test_relaff_plan_search_prints_the_plan(tmp_path, capsys):
+    scene = tmp_path / "s.json"
+    scene.write_text(json.dumps({"objects": [{"id": "o1", "model": "sprism_a", "x": 10, "y": 35},
+                                             {"id": "o2", "model": "sprism_a", "x": 12, "y": 55}]}))
+    assert main(["plan", str(scene), "--goal", "1", "--planner", "search",
+                 "--model", "tests/fixtures/planner/paper_model.dc"]) == 0
+    out = capsys.readouterr().out
+    assert "open-loop search" in out and "plan: " in out and "<- best" in out
+
+
+def test_relaff_scenes_solvable_keeps_scenes_the_robot_can_solve(tmp_path, capsys):
+    out = tmp_path / "list.json"
+    assert main(["scenes", "--goals", "2", "--objects", "2", "--configs", "2", "--solvable", "--out", str(out)]) == 0
+    scenes = json.loads(out.read_text())
+    assert len(scenes) == 2
+    # each one has a plan within the budget on the shipped model, with the robot's action spaces
+    from planning.domain import build_domain
+    from planning.goals import load_goal
+    from relaff_drake.scene import parse_scene
+
+    for i, data in enumerate(scenes):
+        scene = parse_scene(data, f"scene {i}")
+        found = shortest_plan(build_domain(scene, load_goal(2)), depth=4, samples=16, threshold=0.8,
+                              rng=np.random.default_rng(i))
+        assert found.sequence, f"scene {i} has no plan"
+    capsys.readouterr()
+    assert main(["scenes", "--solvable", "--solvable-p", "0", "--out", str(out)]) == 2
+    assert "--solvable-p must be in (0, 1], got 0.0" in capsys.readouterr().err
