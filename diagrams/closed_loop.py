@@ -60,6 +60,7 @@ class LoopOptions:
         perception: "stereo" (the eyes) or "truth" (the true poses, for ablations).
         max_actions: the action budget (the paper: 4).
         episodes, horizon: the planner's N_e and d.
+        planner: "flat" (Algorithm 1, the default) or "search" (planning/sequence_search.py).
         particles: the belief's particle count.
         seed: every random number of the run (planner, filter, faults) derives from it.
         model: the affordance program (default models/affordances/default.dc).
@@ -75,6 +76,7 @@ class LoopOptions:
     max_actions: int = 4
     episodes: int = 1000
     horizon: int = 4
+    planner: str = "flat"
     particles: int = 1000
     seed: int = 0
     model: str | None = None
@@ -301,7 +303,7 @@ def build_closed_loop(scene: Scene, goal, options: LoopOptions, meshcat=None) ->
     world = WorldModel(goal, options.model, options.particles)
     estimator = builder.AddSystem(AffordanceStateEstimator(world, colours, seed=options.seed + 1))
     planner = builder.AddSystem(AffordancePlanner(world, options.max_actions, options.episodes, options.horizon,
-                                                  seed=options.seed + 2))
+                                                  seed=options.seed + 2, planner=options.planner))
     executor = builder.AddSystem(ActionExecutor(motor_skills(), action_noise_cm=options.action_noise_cm,
                                                 seed=options.seed))
 
@@ -536,6 +538,7 @@ def run_episode(scene: Scene, goal: int, options) -> dict:
                 if faults.friction_range else None)
     loop_options = LoopOptions(perception=options.perception, max_actions=options.max_actions, seed=options.seed,
                                model=getattr(options, "model", None),
+                               planner=getattr(options, "planner", "flat"),
                                perception_noise_cm=faults.perception_noise_cm,
                                missed_detection=faults.missed_detection,
                                friction_factors=friction, action_noise_cm=faults.action_noise_cm)

@@ -26,7 +26,7 @@ from relaff_drake.scene import Scene
 
 from planning.domain import Domain, build_domain, model_path
 from planning.goals import Goal, load_goal
-from planning.planner import DEFAULT_EPISODES, DEFAULT_HORIZON, plan
+from planning.planner import DEFAULT_EPISODES, DEFAULT_HORIZON, DEFAULT_PLANNER, plan_with
 
 
 def coordinate_rows(domain: Domain) -> dict[str, tuple[int, int]]:
@@ -125,7 +125,8 @@ def run_episode(scene: Scene, goal, options, *, model: str | Path | None = None,
         if len(actions) >= options.max_actions:
             break
         t0 = time.perf_counter()
-        result = plan(domain, believed, episodes=episodes, horizon=horizon, rng=rng)
+        result = plan_with(getattr(options, "planner", DEFAULT_PLANNER), domain, believed, episodes=episodes,
+                           horizon=horizon, rng=rng)
         plan_seconds.append(round(time.perf_counter() - t0, 6))
         if result.best is None:
             reason = "no applicable action"

@@ -28,7 +28,7 @@ from planning.action_executor import ActionCommand, ExecutionStatus
 from planning.domain import Domain, build_domain
 from planning.goals import Goal
 from planning.motor_skills import ObjectBelief
-from planning.planner import DEFAULT_EPISODES, DEFAULT_HORIZON, plan
+from planning.planner import DEFAULT_EPISODES, DEFAULT_HORIZON, DEFAULT_PLANNER, PLANNERS, plan_with
 from relaff_drake.actions import parse_action
 from relaff_drake.catalogue import CATALOGUE
 from relaff_drake.errors import UserError
@@ -175,18 +175,22 @@ class AffordancePlanner(LeafSystem):
         max_actions: the action budget (the paper: 4).
         episodes, horizon: N_e and d of Algorithm 1.
         seed: the seed of the planner's generator.
+        planner: "flat" (Algorithm 1) or "search" (planning/sequence_search.py); see planning.planner.PLANNERS.
         period_s: how often it looks at its inputs.
     """
 
     def __init__(self, world: WorldModel, max_actions: int = DEFAULT_MAX_ACTIONS,
                  episodes: int = DEFAULT_EPISODES, horizon: int = DEFAULT_HORIZON, seed: int = 0,
-                 period_s: float = UPDATE_PERIOD_S):
+                 period_s: float = UPDATE_PERIOD_S, planner: str = DEFAULT_PLANNER):
         super().__init__()
         self.set_name("affordance_planner")
         self.world = world
         self.max_actions = int(max_actions)
         self.episodes = int(episodes)
         self.horizon = int(horizon)
+        if planner not in PLANNERS:
+            raise ValueError(f"unknown planner {planner!r}; planners: {', '.join(PLANNERS)}")
+        self.planner = planner
         self._belief = self.DeclareAbstractInputPort("belief", Value[object](None))
         self._status = self.DeclareAbstractInputPort("executor_status", Value[object](ExecutionStatus()))
         self._state = self.DeclareAbstractState(Value[object](_State(rng=np.random.default_rng(seed))))
@@ -252,7 +256,8 @@ class AffordancePlanner(LeafSystem):
             return finish("budget")
         t0 = time.perf_counter()
         allowed = None if not st.blocked else [a for a in domain.actions if a not in st.blocked]
-        result = plan(domain, ps, episodes=self.episodes, horizon=self.horizon, rng=rng, first_actions=allowed)
+        result = plan_with(self.planner, domain, ps, episodes=self.episodes, horizon=self.horizon, rng=rng,
+                           first_actions=allowed)
         result.seconds = time.perf_counter() - t0
         if result.best is None:
             return finish("no applicable action", result)

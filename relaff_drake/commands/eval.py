@@ -20,6 +20,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--max-actions", type=int, default=4, help="action budget per episode (default 4)")
     parser.add_argument("--seed", type=int, default=0, help="run seed; each episode's seed derives from it "
                                                            "and the scene index")
+    parser.add_argument("--planner", choices=("flat", "search"), default="flat",
+                        help="flat: the paper's Algorithm 1 (default); search: open-loop search over action sequences")
     parser.add_argument("--faults", default=None,
                         help="perception-noise=SIGMA_CM,friction=±R,missed-detection=P,action-noise=SIGMA_CM")
     parser.add_argument("--timeout", type=float, default=900.0,
@@ -44,7 +46,8 @@ def add_arguments(parser) -> None:
 def _command(args) -> list[str]:
     """The command line equivalent to this run, every setting spelled out (kept in run.json)."""
     cmd = ["relaff", "eval", "--scenes", args.scenes, "--world", args.world, "--perception", args.perception,
-           "--max-actions", str(args.max_actions), "--seed", str(args.seed), "--timeout", f"{args.timeout:g}"]
+           "--max-actions", str(args.max_actions), "--seed", str(args.seed), "--timeout", f"{args.timeout:g}",
+           "--planner", args.planner]
     if args.model:
         cmd += ["--model", args.model]
     if args.faults:
@@ -72,7 +75,7 @@ def run(args) -> int:
 
     faults = parse_faults(args.faults)
     config = RunConfig(seed=args.seed, max_actions=args.max_actions, world=args.world,
-                       perception=args.perception, faults=faults, timeout_s=args.timeout,
+                       perception=args.perception, faults=faults, timeout_s=args.timeout, planner=args.planner,
                        model=str(Path(args.model).resolve()) if args.model else None)
     if args.model and not Path(args.model).is_file():
         raise UserError(f"--model {args.model}: no such file")

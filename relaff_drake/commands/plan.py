@@ -19,6 +19,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--episodes", type=int, default=None, help="N_e, episodes per first action (default 1000)")
     parser.add_argument("--horizon", type=int, default=None, help="d, actions per episode (default 4)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the planner's generator (default 0)")
+    parser.add_argument("--planner", choices=("flat", "search"), default="flat",
+                        help="flat: the paper's Algorithm 1 (default); search: open-loop search over action sequences, "
+                             "Q from each first action's best continuation (N_e does not apply)")
     parser.add_argument("--json", action="store_true",
                         help='print {"q": {...}, "best": ..., "p_goal": ..., "seconds": ...}')
 
@@ -28,7 +31,7 @@ def run(args) -> int:
 
     from planning.domain import build_domain
     from planning.goals import load_goal
-    from planning.planner import DEFAULT_EPISODES, DEFAULT_HORIZON, plan, q_table
+    from planning.planner import DEFAULT_EPISODES, DEFAULT_HORIZON, plan, plan_with, q_table
     from relaff_drake.scene import load_scene
 
     episodes = DEFAULT_EPISODES if args.episodes is None else args.episodes
@@ -48,17 +51,23 @@ def run(args) -> int:
     domain = build_domain(scene, goal, args.model)
     built = time.perf_counter() - t0
     # the table shows p_goal for every first action (one more step); the JSON needs the best's only
-    result = plan(domain, episodes=episodes, horizon=horizon, rng=args.seed, p_goal_all=not args.json)
+    if args.planner == "flat":
+        result = plan(domain, episodes=episodes, horizon=horizon, rng=args.seed, p_goal_all=not args.json)
+    else:
+        result = plan_with(args.planner, domain, episodes=episodes, horizon=horizon, rng=args.seed)
     if args.json:
         print(json.dumps(result.to_json()))
         return 0
+    setting = f"N_e = {episodes}" if args.planner == "flat" else f"open-loop search, {result.episodes} samples a sequence"
     print(f"{args.scene}: {len(scene.objects)} objects, {goal.name}; {len(result.q)} applicable first actions; "
-          f"N_e = {episodes}, d = {horizon}, seed {args.seed}")
+          f"{setting}, d = {horizon}, seed {args.seed}")
     if result.goal_holds:
         print("the goal already holds in this scene")
     print(q_table(result))
     if result.best is not None:
         print(f"best: {result.best}  Q = {result.q[result.best]:.3f}, goal within {horizon} actions "
               f"with p = {result.p_goal:.3f}")
+        if result.plan:
+            print(f"plan: {' -> '.join(result.plan)}")
     print(f"planned in {result.seconds:.3f} s (program assembled and compiled in {built:.3f} s)")
     return 0

@@ -23,6 +23,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--max-actions", type=int, default=4, help="the action budget (default 4, as in the paper)")
     parser.add_argument("--episodes", type=int, default=1000, help="planner episodes per first action (default 1000)")
     parser.add_argument("--horizon", type=int, default=4, help="planner horizon d (default 4)")
+    parser.add_argument("--planner", choices=("flat", "search"), default="flat",
+                        help="flat: the paper's Algorithm 1 (default); search: open-loop search over action sequences")
     parser.add_argument("--particles", type=int, default=1000, help="particles of the belief (default 1000)")
     parser.add_argument("--seed", type=int, default=0, help="seed of every random choice (default 0)")
     parser.add_argument("--meshcat", action="store_true",
@@ -96,7 +98,8 @@ def run(args) -> int:
 
     model_path(args.model)  # a missing model is one clear line before anything is built
     options = LoopOptions(perception=args.perception, max_actions=args.max_actions, episodes=args.episodes,
-                          horizon=args.horizon, particles=args.particles, seed=args.seed, model=args.model)
+                          horizon=args.horizon, particles=args.particles, seed=args.seed, model=args.model,
+                          planner=args.planner)
     meshcat = open_meshcat(args.meshcat, args.record)
     out = sys.stderr if args.json else sys.stdout
     result = run_loop(scene, goal, options, meshcat=meshcat, record_html=args.record,

@@ -35,6 +35,7 @@ from relaff_drake.evaluation.faults import Faults
 
 WORLDS = ("physics", "model")
 PERCEPTIONS = ("stereo", "truth")
+PLANNERS = ("flat", "search")  # planning.planner.PLANNERS (the core does not import planning)
 STATUSES = ("ok", "error", "timeout")
 REQUIRED = {"success": bool, "actions": list, "motor_ok": bool, "perception_ok": bool, "plan_seconds": list}
 HARNESS_KEYS = ("scene_index", "seed", "name", "goal", "objects", "status", "error", "n_actions",
@@ -55,6 +56,7 @@ class EpisodeOptions:
         scene_index: the scene's index in the list (for messages and file names).
         model: the affordance program (.dc) to plan with; None: the loop's default
             (models/affordances/default.dc).
+        planner: the planner's name: "flat" (Algorithm 1) or "search" (open-loop search).
     """
 
     seed: int
@@ -64,6 +66,7 @@ class EpisodeOptions:
     faults: Faults = field(default_factory=Faults)
     scene_index: int = 0
     model: str | None = None
+    planner: str = "flat"
 
     def to_dict(self) -> dict:
         d = asdict(self)

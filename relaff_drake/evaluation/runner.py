@@ -38,7 +38,7 @@ from relaff_drake.errors import UserError
 from relaff_drake.evaluation.faults import Faults
 from relaff_drake.evaluation.provenance import RUN_FILE, record_command
 from relaff_drake.evaluation.records import (
-    PERCEPTIONS, WORLDS, EpisodeOptions, append_record, check_episode_result, make_record,
+    PERCEPTIONS, PLANNERS, WORLDS, EpisodeOptions, append_record, check_episode_result, make_record,
     read_records, record_key,
 )
 from relaff_drake.scene import Scene
@@ -69,6 +69,7 @@ class RunConfig:
     faults: Faults = field(default_factory=Faults)
     timeout_s: float | None = None
     model: str | None = None  # the affordance program; None: the loop's default
+    planner: str = "flat"  # the loop's planner: "flat" (Algorithm 1) or "search"
 
     def __post_init__(self):
         if self.world not in WORLDS:
@@ -77,6 +78,8 @@ class RunConfig:
             raise UserError(f"perception must be one of {', '.join(PERCEPTIONS)}, got {self.perception!r}")
         if self.max_actions < 1:
             raise UserError(f"max-actions must be at least 1, got {self.max_actions}")
+        if self.planner not in PLANNERS:
+            raise UserError(f"planner must be one of {', '.join(PLANNERS)}, got {self.planner!r}")
         if self.timeout_s is not None and not self.timeout_s > 0:
             raise UserError(f"timeout must be a positive number of seconds, got {self.timeout_s}")
 
@@ -88,7 +91,7 @@ class RunConfig:
     def options(self, scene_index: int) -> EpisodeOptions:
         return EpisodeOptions(seed=episode_seed(self.seed, scene_index), max_actions=self.max_actions,
                               world=self.world, perception=self.perception, faults=self.faults,
-                              scene_index=scene_index, model=self.model)
+                              scene_index=scene_index, model=self.model, planner=self.planner)
 
 
 def episode_seed(run_seed: int, scene_index: int) -> int:
