@@ -89,10 +89,7 @@ class ActionSpaces:
 
     def __call__(self, arm, kind, x, y):
         """Whether objects centred at (x, y) cm are in ``arm``'s action space for ``kind``."""
-        table = self.tables.get((arm, kind))
-        if table is None:
-            return np.zeros(np.shape(x), bool)  # e.g. a two-arm tap: no such action space
-        return table[self.cells(x, y)]
+        return self.test(arm, kind, self.cells(x, y))
 
     def cells(self, x, y) -> np.ndarray:
         """Flat table indices of the grid points nearest to (x, y)."""
@@ -101,22 +98,23 @@ class ActionSpaces:
         iy = np.clip((np.asarray(y, float) - self.y0) * (1.0 / self.step) + 1.5, 0, self.ny - 1).astype(np.intp)
         return iy * self.nx + ix
 
-    def builtin(self):
-        """``reachable/4`` for the engine. The applicability clauses ask about one object's
-        coordinates five times in a row (two arms, two kinds, both arms), so the grid cells of the
-        last (x, y) arrays are kept and reused while the same two array objects come back. That is
-        safe for the engine, which never changes a register in place; a caller that reuses a
-        buffer should call the ActionSpaces itself."""
-        last: list = [None, None, None]
+    # reachable(Arm, Kind, X, Y) == test(Arm, Kind, prepare(X, Y)): the vectorised engine computes
+    # prepare once per plan for the same X, Y registers (relaff_drake.dc.vectorized, Compiler.registered)
+    prepared = (2, 3)
+    prepare = cells
 
-        def reachable(arm, kind, x, y):
-            table = self.tables.get((arm, kind))
-            if table is None:
-                return np.zeros(np.shape(x), bool)
-            if not (last[0] is x and last[1] is y):
-                last[:] = [x, y, self.cells(x, y)]
-            return table[last[2]]
-        return reachable
+    def test(self, arm, kind, cells):
+        """Whether the grid cells ``cells`` (from ``cells``) lie in ``arm``'s action space for ``kind``."""
+        table = self.tables.get((arm, kind))
+        if table is None:
+            return np.zeros(np.shape(cells), bool)  # e.g. a two-arm tap: no such action space
+        return table[cells]
+
+    def builtin(self):
+        """``reachable/4`` for the engines: the ActionSpaces itself (see ``prepared``): an object's
+        grid cells are computed once per plan for its five action spaces, by the engine's common
+        subexpressions rather than a cache of the last arrays seen."""
+        return self
 
 
 _SPACES: ActionSpaces | None = None

@@ -17,6 +17,7 @@ continuous random values. The reference engine runs those.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -115,8 +116,24 @@ class Plan:
     # working set is its live registers, not all of them (a 185-op plan on 4,000 particles holds
     # 6 MB otherwise, far more than the core's cache)
     frees: list | None = None
+    # the rows of particles its ops process per particle (a batched op of k ufuncs counts k): with
+    # len(ops), the plan's cost (_run_cost)
+    width: int = 0
+    # the same plan with isomorphic ops batched (_batch_ops), for runs on at most small_n particles
+    small: "Plan | None" = None
+    small_n: int = 0
+
+    def for_n(self, n: int) -> "Plan":
+        """The op list a run on n particles executes: batched ops pay where the fixed cost of a numpy
+        call dominates; on many particles their stacked (k, n) arrays outgrow the cache and the
+        allocator's reused memory."""
+        return self.small if n <= self.small_n else self
 
     def run(self, env: Env) -> list:
+        p = self.for_n(env.n)
+        return p.execute(env) if p is self else p.run(env)
+
+    def execute(self, env: Env) -> list:
         R = [None] * self.nreg
         with np.errstate(all="ignore"):
             # freeing costs a Python loop per op: only worth it when the registers outgrow the cache
@@ -191,6 +208,10 @@ class ParticleSet:
         return w / w.sum()
 
 
+# Runs execute a plan's batched ops (Plan.small) when its largest batch holds at most this many
+# elements ((k, n) float64: 256 KB, inside the allocator's reused memory and the core's L2 cache).
+BATCH_ELEMS = 32768
+
 # A run drops dead registers when particles x registers exceed this (x 8 bytes: ~1 MB, the L2 cache).
 FREE_ABOVE = 131_072
 
@@ -204,6 +225,180 @@ def _chunks(lo: int, hi: int):
         yield slice(a, min(a + CHUNK, hi))
 
 
+# ---- batching: isomorphic ufunc ops of different groundings run as one op -------------------------
+def _batchable(f) -> bool:
+    """Elementwise functions: on stacked rows they compute what they compute row by row."""
+    return isinstance(f, np.ufunc) or f is np.where
+
+
+def _batch_ops(ops, meta, regs, keep):
+    """Schedule a compiled op list so that isomorphic elementwise ops run as one numpy call.
+
+    A grounded body repeats one computation per grounding (distX(M, S) for every S, the occlusion
+    test for every pair of objects, the same comparison in every template branch). Ops that apply
+    the same ufunc (or np.where) with the same constants, whose register arguments come from the
+    same kind of place (rows of one earlier batch, full state rows, or other registers of one
+    kind), and that are at the same depth of the op graph (so none needs another's result) become
+    one op on (k, n) arrays, whose row j is member j's register (a view). Which ops those are
+    follows from the op graph alone, never from predicate names. Ops that draw random numbers or
+    raise keep their relative order, so the batched plan computes exactly what the op list does,
+    random stream included.
+
+    Args:
+        ops, meta: the compiler's ops and their (reads, writes, desc, ordered).
+        regs: the compiler's registers (Reg), by index.
+        keep: registers the plan's outputs read (always written).
+    Returns:
+        (ops, reads per op, number of registers, width, rows of the largest batch): the scheduled plan.
+    """
+    prod = {r: k for k, m in enumerate(meta) for r in m[1]}
+    level, last = [0] * len(ops), -1
+    for k, (rs, _ws, _d, ordered) in enumerate(meta):
+        lv = max((level[prod[r]] + 1 for r in rs if r in prod), default=0)
+        if ordered:
+            lv = last = max(lv, last + 1)
+        level[k] = lv
+    by_level: dict = {}
+    for k, lv in enumerate(level):
+        by_level.setdefault(lv, []).append(k)
+    # where a register comes from: ("b", batch, row) a batch's row, ("l", row) a full state row
+    home = {m[1][0]: ("l", m[2][1]) for m in meta if m[2] is not None and m[2][0] == "load"}
+    batches, member_of = [], {}
+    for lv in sorted(by_level):
+        groups: dict = {}
+        for k in by_level[lv]:
+            d = meta[k][2]
+            if d is None or d[0] != "fn" or not _batchable(d[1]):
+                continue
+            parts = []
+            for a in d[2]:
+                h = home.get(a[1]) if a[0] == "r" else None
+                parts.append(a if a[0] == "c" else h[:2] if h is not None and h[0] == "b" else
+                             ("l",) if h is not None else ("s", regs[a[1]].kind))
+            key = (d[1], tuple(parts))
+            try:
+                hash(key)
+            except TypeError:
+                continue
+            groups.setdefault(key, []).append(k)
+        for (f, parts), ks in groups.items():
+            if len(ks) < 2:
+                continue
+            # members in the order of the rows their first batched argument comes from, so that
+            # argument is the source batch itself (or a slice of it), not a gathered copy
+            for p, part in enumerate(parts):
+                if part[0] in ("b", "l"):
+                    ks.sort(key=lambda k: home[meta[k][2][2][p][1]][-1])
+                    break
+            pos, varying = [], False
+            for p, part in enumerate(parts):
+                if part[0] == "c":
+                    pos.append(part)
+                    continue
+                rs = [meta[k][2][2][p][1] for k in ks]
+                if all(r == rs[0] for r in rs):
+                    pos.append(("r", rs[0]))  # the same register in every member: broadcast
+                    continue
+                varying = True
+                if part[0] == "l":
+                    pos.append(("l", [home[r][1] for r in rs]))
+                elif part[0] == "b":
+                    pos.append(("b", part[1], [home[r][2] for r in rs]))
+                else:
+                    pos.append(("s", rs))
+            if not varying:
+                continue
+            b = len(batches)
+            for j, k in enumerate(ks):
+                member_of[k] = b
+                home[meta[k][1][0]] = ("b", b, j)
+            batches.append((f, ks, pos))
+    if not batches:
+        return ops, [m[0] for m in meta], len(regs), len(ops), 1
+    # registers read one by one (not as rows of a batch) are written as views of their batch
+    needed = set(keep)
+    for k, m in enumerate(meta):
+        if k not in member_of:
+            needed.update(m[0])
+    for _f, _ks, pos in batches:
+        for p in pos:
+            if p[0] == "r":
+                needed.add(p[1])
+            elif p[0] == "s":
+                needed.update(p[1])
+    slot0 = len(regs)
+    sizes = [len(ks) for _f, ks, _p in batches]
+    out_ops, out_reads, done, width = [], [], set(), 0
+    for lv in sorted(by_level):
+        for k in by_level[lv]:
+            b = member_of.get(k)
+            if b is None:
+                out_ops.append(ops[k])
+                out_reads.append(meta[k][0])
+                width += 1
+            elif b not in done:
+                done.add(b)
+                f, ks, pos = batches[b]
+                views = [(j, meta[m][1][0]) for j, m in enumerate(ks) if meta[m][1][0] in needed]
+                op, reads = _batch_op(f, pos, slot0 + b, views, slot0, sizes)
+                out_ops.append(op)
+                out_reads.append(reads)
+                width += len(ks)
+    return out_ops, out_reads, slot0 + len(batches), width, max(sizes)
+
+
+def _fetch(p, slot0, sizes):
+    """(function (R, E) -> the argument's (k, n) rows or broadcastable value, registers it reads)."""
+    kind = p[0]
+    if kind == "c":
+        v = p[1]
+        return (lambda R, E: v), ()
+    if kind == "r":
+        i = p[1]
+        return (lambda R, E: R[i]), (i,)
+    if kind == "s":
+        rs = tuple(p[1])
+        return (lambda R, E: np.stack([_full(R[i], E.n) for i in rs])), rs
+    rows = p[-1]
+    lo, hi = rows[0], rows[-1] + 1
+    contiguous = rows == list(range(lo, hi))
+    idx = np.array(rows, np.intp)
+    if kind == "l":
+        if contiguous:
+            return (lambda R, E: E.value[lo:hi]), ()
+        return (lambda R, E: E.value[idx]), ()  # a strided view: fancy indexing beats np.take
+    src = slot0 + p[1]
+    if contiguous and lo == 0 and hi == sizes[p[1]]:
+        return (lambda R, E: R[src]), (src,)
+    if contiguous:
+        return (lambda R, E: R[src][lo:hi]), (src,)
+    return (lambda R, E: np.take(R[src], idx, axis=0)), (src,)
+
+
+def _batch_op(f, pos, slot, views, slot0, sizes):
+    """One op computing f on the stacked arguments of a batch's members into R[slot] (k, n), and
+    the members' registers that are read one by one as views of its rows."""
+    fetch, reads = [], []
+    for p in pos:
+        g, rs = _fetch(p, slot0, sizes)
+        fetch.append(g)
+        reads.extend(rs)
+    views = tuple(views)
+    if len(fetch) == 2:
+        g0, g1 = fetch
+
+        def op(R, E):
+            B = R[slot] = f(g0(R, E), g1(R, E))
+            for j, i in views:
+                R[i] = B[j]
+    else:
+        def op(R, E):
+            B = R[slot] = f(*[g(R, E) for g in fetch])
+            for j, i in views:
+                R[i] = B[j]
+    return op, tuple(reads)
+
+
 class Compiler:
     """Builds one plan. ctx: 'prior' | 'step' | 'eval'."""
 
@@ -214,8 +409,13 @@ class Compiler:
         self.action, self.time0 = action, time0 or ctx == "prior"
         self.ev_keys = ev_keys
         self.ops: list = []
-        self.reads: list = []  # per op, the registers it reads (liveness: Plan.frees)
+        # per op, (registers it reads, registers it writes, what it computes, ordered): liveness
+        # (Plan.frees) and batching (_batch_ops); desc is ("fn", f, args) for f(*args), ("load", row)
+        # for a full state row, None for anything else; ordered ops (random draws, checks) keep
+        # their order
+        self.meta: list = []
         self.nreg = 0
+        self.regs: list = []  # the registers, by index
         self.memo: dict = {}  # (layer, ground) -> (def, value)
         self.enum_memo: dict = {}
         self.active: list = []  # ground variables / predicates being computed (recursion check)
@@ -225,6 +425,7 @@ class Compiler:
         # provably disjoint clause bodies (a frame rule's D vs \+ D) skip their runtime overlap check
         self.lits: dict = {}
         self.cse: dict = {}  # (f, kind, support, inputs) -> register
+        self.defs: dict = {}  # register index -> (f, args) it was computed by (fn)
         self.neg: dict = {}  # register of "not x" -> register of x
         self.filtered: dict = {}  # id(clause list) -> (the list, its clauses that the action allows)
         self.eqc: dict = {}  # mask register of "x == constant" -> (register of x, constant's code)
@@ -246,7 +447,7 @@ class Compiler:
 
             def op(R, E, ri=ri, row=row):
                 R[ri] = E.act[row]
-            self.emit(op)
+            self.emit(op, writes=(ri,))
             args.append(r)
             j += 1
         return Struct(functor, tuple(args))
@@ -255,17 +456,43 @@ class Compiler:
     def reg(self, kind, support=None) -> Reg:
         r = Reg(self.nreg, kind, support)
         self.nreg += 1
+        self.regs.append(r)
         return r
 
-    def emit(self, op, reads=()) -> None:
-        """Append an op; ``reads``: the indices of the registers it reads (all of them: a register
-        is dropped after its last reader)."""
+    def emit(self, op, reads=(), writes=(), desc=None, ordered=False) -> None:
+        """Append an op. Args: ``reads``/``writes``: the indices of all the registers it reads (a
+        register is dropped after its last reader) and writes; ``desc``: see ``meta``; ``ordered``:
+        it draws random numbers or raises (batching keeps such ops in their order, so a plan's random
+        stream and first error are the same batched or not)."""
         self.ops.append(op)
-        self.reads.append(tuple(reads))
+        self.meta.append((tuple(reads), tuple(writes), desc, ordered))
+
+    def finish(self, writes=None, result=None, logw=None, version=0) -> "Plan":
+        """The plan of the ops emitted so far (unless the engine says not to: samplers' parameters
+        folded into them, _fold_samplers, and a batched version for small runs, _batch_ops)."""
+        writes, logw = writes or [], logw or []
+        keep: set = set()
+        _collect_regs((writes, result, logw), keep)
+        ops, meta = _fold_samplers(self.ops, self.meta, keep) if self.eng.optimise else (self.ops, self.meta)
+        plan = Plan(ops, self.nreg, writes, result, logw, version, width=len(ops))
+        plan.plan_frees([m[0] for m in meta])
+        if self.eng.optimise:
+            flat = ops
+            ops, reads, nreg, width, rows = _batch_ops(flat, meta, self.regs, keep)
+            if len(ops) < len(flat):
+                plan.small = Plan(ops, nreg, writes, result, logw, version, width=width).plan_frees(reads)
+                plan.small_n = BATCH_ELEMS // rows
+        return plan
 
     def fn(self, f, args, kind="num", support=None) -> Reg:
         """A register computed as f(*args) (args: registers or constants). f is pure, so the same
-        computation on the same inputs is reused (common subexpressions, e.g. XO - 10 for every S)."""
+        computation on the same inputs is reused (common subexpressions, e.g. XO - 10 for every S),
+        and computations whose result is known exactly take no op: x - 0.0, x * 1.0, x / 1.0 are x,
+        and |b - a| is |a - b| (IEEE subtraction is exact under swapping the operands but for the
+        sign), e.g. one |XS - XO| for the occlusion tests of both (O, S) and (S, O)."""
+        same = self._known(f, args, kind)
+        if same is not None:
+            return same
         try:
             key = (f, kind, support, tuple(("r", x.i) if isinstance(x, Reg) else ("c", x) for x in args))
             hash(key)
@@ -276,7 +503,30 @@ class Compiler:
         o = self._fn(f, args, kind, support)
         if key is not None:
             self.cse[key] = o
+            self.defs[o.i] = (f, tuple(args))
         return o
+
+    def _known(self, f, args, kind):
+        """A register that already holds f(*args) exactly (see fn), or None."""
+        if kind != "num" or len(args) not in (1, 2):
+            return None
+        a, b = args[0], args[-1]
+        num = [isinstance(x, Reg) and x.kind == "num" for x in args]
+        if f is np.subtract and num[0] and isinstance(b, float) and b == 0.0 and math.copysign(1.0, b) > 0:
+            return a  # x - (+0.0) == x, -0.0 included (x + 0.0 is not: -0.0 + 0.0 is +0.0)
+        if f is np.multiply and num[0] and isinstance(b, float) and b == 1.0:
+            return a
+        if f is np.multiply and num[-1] and isinstance(a, float) and a == 1.0:
+            return b
+        if f is np.true_divide and num[0] and isinstance(b, float) and b == 1.0:
+            return a
+        if f is np.absolute and num[0]:
+            d = self.defs.get(a.i)
+            if d is not None and d[0] is np.subtract and all(isinstance(x, Reg) for x in d[1]):
+                swapped = self.cse.get((np.subtract, "num", None, (("r", d[1][1].i), ("r", d[1][0].i))))
+                if swapped is not None:
+                    return self.cse.get((np.absolute, "num", None, (("r", swapped.i),)))
+        return None
 
     def _fn(self, f, args, kind, support) -> Reg:
         o = self.reg(kind, support)
@@ -310,7 +560,8 @@ class Compiler:
                 for j, i in regs:
                     vals[j] = R[i]
                 R[oi] = f(*vals)
-        self.emit(op, [x.i for x in args if isinstance(x, Reg)])
+        self.emit(op, [x.i for x in args if isinstance(x, Reg)], (oi,),
+                  ("fn", f, tuple(("r", x.i) if isinstance(x, Reg) else ("c", x) for x in args)))
         return o
 
     # masks: None = every particle, False = none, Reg = some
@@ -602,7 +853,13 @@ class Compiler:
         return out
 
     def registered(self, term, b, where):
+        """A registered built-in: a mask op per branch. A built-in whose function has ``prepared``
+        (argument positions) and ``prepare``/``test`` methods, with fn(*args) == test(*other args,
+        prepare(*prepared args)), has its preparation computed as a common subexpression: once per
+        plan for the same argument registers (e.g. reachable/4's grid cells of one object's (X, Y)
+        for every arm and kind), not once per call."""
         pred = self.eng.registry.get(functor_key(term))
+        prepared = tuple(getattr(pred.fn, "prepared", ()))
         out = []
         for s, m in self.split(term, b, where, only_sym=True):
             vals = []
@@ -618,16 +875,22 @@ class Compiler:
                     vals.append(str(a))
                 else:
                     raise DCError(f"{where}: argument {i + 1} of {pred.name}/{pred.arity} is unbound")
+            fn = pred.fn
+            if prepared:
+                key = self.fn(fn.prepare, [vals[j] for j in prepared], "prepared")
+                vals = [v for j, v in enumerate(vals) if j not in prepared] + [key]
+                fn = fn.test
             regs = [(j, v.i) for j, v in enumerate(vals) if isinstance(v, Reg)]
             o = self.reg("bool")
             oi = o.i
 
-            def op(R, E, vals=vals, regs=regs, oi=oi):
+            def op(R, E, vals=vals, regs=regs, oi=oi, fn=fn):
                 args = list(vals)
                 for j, i in regs:
                     args[j] = R[i]
-                R[oi] = bi.call_registered(pred, args, E.n)
-            self.emit(op, [i for _j, i in regs])
+                out = np.asarray(fn(*args), dtype=bool)
+                R[oi] = out if out.shape == (E.n,) else np.broadcast_to(out, (E.n,))
+            self.emit(op, [i for _j, i in regs], (oi,))
             nm = self.m_and(m, o)
             if nm is not False:
                 out.append((s, nm))
@@ -692,8 +955,8 @@ class Compiler:
         if src == "state":
             found = [g for (ly, g) in self.eng.state_names if ly == layer and functor_key(g) == key]
         else:
-            saved = (self.ops, self.reads, self.memo, self.logw, self.cse)
-            self.ops, self.reads, self.memo, self.logw, self.cse = [], [], dict(self.memo), [], dict(self.cse)
+            saved = (self.ops, self.meta, self.memo, self.logw, self.cse)
+            self.ops, self.meta, self.memo, self.logw, self.cse = [], [], dict(self.memo), [], dict(self.cse)
             try:
                 found = []
                 for c, s, _m in self.clause_branches(src, None):
@@ -705,7 +968,7 @@ class Compiler:
                         if g not in found:
                             found.append(g)
             finally:
-                self.ops, self.reads, self.memo, self.logw, self.cse = saved
+                self.ops, self.meta, self.memo, self.logw, self.cse = saved
         self.enum_memo[k] = found
         return found
 
@@ -779,7 +1042,7 @@ class Compiler:
 
             def op(R, E):
                 R[vi] = E.value[row]
-            self.emit(op)
+            self.emit(op, writes=(vi,), desc=("load", row))
             return (None, v)
         d, v = self.reg("bool"), self.reg(kind, support)
         di, vi = d.i, v.i
@@ -789,7 +1052,7 @@ class Compiler:
                 R[di], R[vi] = E.defined[row], E.value[row]
             else:
                 R[di], R[vi] = np.zeros(E.n, bool), np.zeros(E.n)
-        self.emit(op)
+        self.emit(op, writes=(di, vi))
         return (d, v if kind != "bool" else None)
 
     def combine(self, layer, g, pieces):
@@ -866,7 +1129,7 @@ class Compiler:
         def op(R, E):
             if np.any(R[mi]):
                 raise DCError(msg)
-        self.emit(op, [mi])
+        self.emit(op, [mi], ordered=True)
 
     def distribution(self, rc, s, evk, mask=None):
         """(value, params, logpdf) of one proof path's distribution; with evidence, the value is the
@@ -889,7 +1152,7 @@ class Compiler:
                     R[ei] = np.full(E.n, float(v.value) if isinstance(v, Num) else np.nan)
                 else:
                     R[ei] = np.full(E.n, float(eng.code(v)))
-            self.emit(op)
+            self.emit(op, writes=(ei,))
         if name == "val":
             v = deref(args[0], s)
             if isinstance(v, Struct) and bi.is_arith_op(v.functor, len(v.args)):
@@ -934,7 +1197,7 @@ class Compiler:
                         tot = tot + np.where(x == v, q, 0.0)
                     with np.errstate(divide="ignore"):
                         R[oi] = np.log(tot) * np.ones(E.n)
-                self.emit(op, [i for _j, i in pregs] + [ei])
+                self.emit(op, [i for _j, i in pregs] + [ei], (oi,))
                 return ev_val, params, o
             if len(values) == 1:
                 return values[0], params, None
@@ -944,7 +1207,7 @@ class Compiler:
             def op(R, E):
                 ps = current_probs(R)
                 R[oi] = table[bi.sample_index(ps, E.rng, E.n)]
-            self.emit(op, [i for _j, i in pregs])
+            self.emit(op, [i for _j, i in pregs], (oi,), ordered=True)
             return o, params, None
         if name == "gaussian" and isinstance(deref(args[0], s), LList):
             raise VectorizeError(f"{where}: multivariate gaussian is not vectorised (use the reference engine)")
@@ -960,27 +1223,18 @@ class Compiler:
             return ev_val, tuple(params), lp
         o = self.reg("num")
         oi = o.i
-        pregs = [(j, p.i) for j, p in enumerate(params) if isinstance(p, Reg)]
-        pbase = list(params)
-        mi = mask.i if isinstance(mask, Reg) else None
-
-        def op(R, E):
-            ps = list(pbase)
-            for j, i in pregs:
-                ps[j] = R[i]
-            if mi is None:
+        pregs = tuple((j, p.i) for j, p in enumerate(params) if isinstance(p, Reg))
+        pbase = tuple(params)
+        if not isinstance(mask, Reg):
+            def op(R, E):
+                ps = list(pbase)
+                for j, i in pregs:
+                    ps[j] = R[i]
                 R[oi] = bi.sample_numeric(name, ps, E.rng, E.n)
-                return
-            # draw only for the particles where this clause applies (values elsewhere are unused)
-            idx = np.flatnonzero(_full(R[mi], E.n))
-            out = np.zeros(E.n)
-            if idx.size == E.n:
-                out = bi.sample_numeric(name, ps, E.rng, E.n)
-            elif idx.size:
-                out[idx] = bi.sample_numeric(name, [p[idx] if isinstance(p, np.ndarray) and p.ndim else p for p in ps],
-                                             E.rng, idx.size)
-            R[oi] = out
-        self.emit(op, [i for _j, i in pregs] + ([] if mi is None else [mi]))
+            self.emit(op, [i for _j, i in pregs], (oi,), ordered=True)
+        else:
+            spec = (name, pbase, pregs, mask.i, oi)
+            self.emit(_masked_sampler(*spec), [i for _j, i in pregs] + [mask.i], (oi,), ("sample",) + spec, True)
         return o, tuple(params), None
 
     def eq_value(self, ev_reg, v, kind):
@@ -1005,7 +1259,7 @@ class Compiler:
                 x = _full(R[i], E.n)
                 ps[j] = x if sel is None else x[sel]
             check(ps)
-        self.emit(op, [i for _j, i in pregs] + ([] if mi is None else [mi]))
+        self.emit(op, [i for _j, i in pregs] + ([] if mi is None else [mi]), ordered=True)
 
     def finite_parts(self, name, args, s, where, mask=None):
         lst = resolve(args[0], s)
@@ -1043,6 +1297,83 @@ class Compiler:
         if val is not None and not isinstance(val, Reg):
             val = self._const_value(val, kind)
         return (row, d, val)
+
+
+def _masked_sampler(name, pbase, pregs, mi, oi, cone=(), leaves=()):
+    """The op drawing ``name``(params) only for the particles where mask register ``mi`` holds (values
+    elsewhere are unused). ``cone``: ops computing the parameters that only this sampler reads
+    (_fold_samplers); they run here on those particles alone (``leaves``: the registers they read),
+    or not at all where the clause applies to none, the common case of a secondary effect."""
+    def op(R, E):
+        idx = np.flatnonzero(_full(R[mi], E.n))
+        out = np.zeros(E.n)
+        if idx.size:
+            full = idx.size == E.n
+            S = R
+            if cone:
+                S = list(R)
+                if not full:
+                    for i in leaves:
+                        S[i] = _full(R[i], E.n)[idx]
+                for c in cone:
+                    c(S, E)
+            ps = list(pbase)
+            for j, i in pregs:
+                ps[j] = S[i]
+            if full:
+                out = bi.sample_numeric(name, ps, E.rng, E.n)
+            elif cone:
+                out[idx] = bi.sample_numeric(name, ps, E.rng, idx.size)
+            else:
+                out[idx] = bi.sample_numeric(name, [p[idx] if isinstance(p, np.ndarray) and p.ndim else p for p in ps],
+                                             E.rng, idx.size)
+        R[oi] = out
+    return op
+
+
+def _fold_samplers(ops, meta, keep):
+    """Move the elementwise ops that compute only a masked sampler's parameters into the sampler
+    (_masked_sampler's cone), so they run on the particles where its clause applies, e.g. the mean
+    7.05 + 0.57 * DX + 0.02 * DY of a secondary effect for the few particles inside approx_ok.
+    An op moves when its result is no output and every reader of it is the sampler or another
+    moved op. Returns (ops, meta)."""
+    readers: dict = {}
+    for k, m in enumerate(meta):
+        for r in m[0]:
+            readers.setdefault(r, []).append(k)
+    prod = {r: k for k, m in enumerate(meta) for r in m[1]}
+    moved: set = set()
+    out_ops, out_meta = list(ops), list(meta)
+    for k, m in enumerate(meta):
+        d = m[2]
+        if d is None or d[0] != "sample":
+            continue
+        _s, name, pbase, pregs, mi, oi = d
+        up, stack = set(), [prod[i] for _j, i in pregs if i in prod]
+        while stack:  # the elementwise ops upstream of the parameters
+            q = stack.pop()
+            dq = meta[q][2]
+            if q in up or q in moved or dq is None or dq[0] != "fn" or not _batchable(dq[1]):
+                continue
+            up.add(q)
+            stack.extend(prod[i] for i in meta[q][0] if i in prod)
+        cone: set = set()
+        for q in sorted(up, reverse=True):  # readers come after their producers: decided first
+            o = meta[q][1][0]
+            if o not in keep and o != mi and all(r == k or r in cone for r in readers.get(o, ())):
+                cone.add(q)
+        if not cone:
+            continue
+        made = {meta[q][1][0] for q in cone}
+        leaves = {i for q in cone for i in meta[q][0] if i not in made} | {i for _j, i in pregs if i not in made}
+        order = sorted(cone)
+        out_ops[k] = _masked_sampler(name, pbase, pregs, mi, oi, tuple(ops[q] for q in order), tuple(sorted(leaves)))
+        out_meta[k] = (tuple(sorted(leaves | {mi})), (oi,), None, True)
+        moved |= cone
+    if not moved:
+        return ops, meta
+    keep_k = [k for k in range(len(ops)) if k not in moved]
+    return [out_ops[k] for k in keep_k], [out_meta[k] for k in keep_k]
 
 
 class _Renamed:
@@ -1136,8 +1467,13 @@ class VectorEngine:
 
     name = "vectorized"
 
-    def __init__(self, program: Program, actions=(), registry=None, templates: bool = True):
+    def __init__(self, program: Program, actions=(), registry=None, templates: bool = True,
+                 optimise: bool = True):
         self.program = program
+        # plans compute masked samplers' parameters only where they are drawn (_fold_samplers) and
+        # run isomorphic ops of different groundings as one op on small runs (_batch_ops); False:
+        # the ops as compiled. Both compute the same numbers from the same random stream.
+        self.optimise = optimise
         # a step with several actions of one template (same functor and first argument, e.g. the
         # taps of o1 with either arm and distance) runs one plan for all of them (see _templates)
         self.templates = templates
@@ -1160,6 +1496,7 @@ class VectorEngine:
         self._tmpl: tuple = (-1, {}, [])  # (len(actions) it was built for, action -> template id, templates)
         self._name_cache: tuple = ((), [])
         self._bad_templates: set = set()  # (build, template id) whose plan could not be compiled
+        self._buffers: dict = {}  # _scratch's work arrays
         self._plan_prior(frozenset())  # compile now: refusals and program errors surface at build
 
     # ---- symbols and state layout ----------------------------------------------------------------------
@@ -1217,7 +1554,7 @@ class VectorEngine:
                 for g in cp.enumerate(layer, key_):
                     d, v = cp.variable(layer, g, "prior")
                     writes.append(cp.state_writes(layer, g, d, v))
-        plan = Plan(cp.ops, cp.nreg, writes, logw=cp.logw).plan_frees(cp.reads)
+        plan = cp.finish(writes, logw=cp.logw)
         self._plans[key] = plan
         return plan
 
@@ -1252,7 +1589,7 @@ class VectorEngine:
             else:
                 d, v = cp.m_or([m for _c, _s, m in pieces]), None
             writes.append(cp.state_writes("c", g, d, v))
-        return Plan(cp.ops, cp.nreg, writes, logw=cp.logw, version=version).plan_frees(cp.reads)
+        return cp.finish(writes, logw=cp.logw, version=version)
 
     def _templates(self):
         """Action templates: actions with the same functor, arity and first argument (the main
@@ -1327,7 +1664,7 @@ class VectorEngine:
             if d is False:
                 cp.logw.append(-np.inf)
         result = build(cp)
-        plan = Plan(cp.ops, cp.nreg, result=result, logw=cp.logw, version=version).plan_frees(cp.reads)
+        plan = cp.finish(result=result, logw=cp.logw, version=version)
         self._plans[key] = plan
         return plan
 
@@ -1371,10 +1708,25 @@ class VectorEngine:
             return frozenset()
         return frozenset(np.flatnonzero(ps.defined.all(axis=1)).tolist())
 
-    def _new_state(self, ps, pv, pd):
-        """Arrays for the next state (all undefined), static random variables carried over."""
+    def _scratch(self, name, shape, dtype=float) -> np.ndarray:
+        """A C-contiguous work array of ``shape`` that the next call with this name overwrites. A step's
+        permuted copy of the state lives only inside the step: reusing its memory spares the page
+        faults of a fresh megabyte each time (measured: ~2,400 faults, ~5 ms, per planning step)."""
+        size = int(np.prod(shape))
+        buf = self._buffers.get(name)
+        if buf is None or buf.size < size or buf.dtype != np.dtype(dtype):
+            buf = self._buffers[name] = np.empty(max(size, 1), dtype)
+        return buf[:size].reshape(shape)
+
+    def _new_state(self, ps, pv, pd, value=None):
+        """Arrays for the next state (all undefined), static random variables carried over;
+        ``value``: an array to fill instead of a new one."""
         V, n = len(self.state_names), pv.shape[1]
-        value, defined = np.zeros((V, n)), np.zeros((V, n), bool)
+        if value is None:
+            value = np.zeros((V, n))
+        else:
+            value.fill(0.0)
+        defined = np.zeros((V, n), bool)
         srows = [r for r, (ly, _g) in enumerate(self.state_names) if ly == "s" and r < pv.shape[0]]
         if srows:
             value[srows], defined[srows] = pv[srows], pd[srows]
@@ -1447,10 +1799,10 @@ class VectorEngine:
             sorted_acts = acts[order]
             sorted_units = unit[sorted_acts]
             bounds = np.concatenate(([0], np.flatnonzero(np.diff(sorted_units)) + 1, [n]))
-            pv = np.take(ps.value, order, axis=1)
+            pv = np.take(ps.value, order, axis=1, out=self._scratch("pv", ps.value.shape))
             # rows defined everywhere read the same in any order (usually all of them): no gather
             pd = ps.defined if len(full) == ps.defined.shape[0] else np.take(ps.defined, order, axis=1)
-            sv, sd = self._new_state(ps, pv, pd)
+            sv, sd = self._new_state(ps, pv, pd, self._scratch("sv", (len(self.state_names), n)))
             slw = np.zeros(n)
             for lo, hi in zip(bounds[:-1], bounds[1:]):
                 plan, values = plans[int(sorted_units[lo])]
@@ -1648,8 +2000,10 @@ RUN_OPS = 20
 
 
 def _run_cost(plan, n):
-    """A plan run's cost on n particles, in units of one op's fixed cost."""
-    return (len(plan.ops) + RUN_OPS) * (1.0 + n / RUN_PARTICLES)
+    """A plan run's cost on n particles, in units of one op's fixed cost (a batched op costs one
+    fixed cost and its rows' per-particle cost)."""
+    p = plan.for_n(n)
+    return (len(p.ops) + RUN_OPS) + (p.width + RUN_OPS) * n / RUN_PARTICLES
 
 
 def _mask(m, R, n):
