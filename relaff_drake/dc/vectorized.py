@@ -473,7 +473,9 @@ class Compiler:
         writes, logw = writes or [], logw or []
         keep: set = set()
         _collect_regs((writes, result, logw), keep)
-        ops, meta = _fold_samplers(self.ops, self.meta, keep) if self.eng.optimise else (self.ops, self.meta)
+        ops, meta = self.ops, self.meta
+        if self.eng.optimise:
+            ops, meta = _fold_samplers(*_drop_dead(ops, meta, keep), keep)
         plan = Plan(ops, self.nreg, writes, result, logw, version, width=len(ops))
         plan.plan_frees([m[0] for m in meta])
         if self.eng.optimise:
@@ -1329,6 +1331,22 @@ def _masked_sampler(name, pbase, pregs, mi, oi, cone=(), leaves=()):
                                              E.rng, idx.size)
         R[oi] = out
     return op
+
+
+def _drop_dead(ops, meta, keep):
+    """Without the pure ops (fn, load) whose results nothing reads, e.g. the B - A left behind when
+    |B - A| turned out to be the register of |A - B|. Returns (ops, meta)."""
+    live, out = set(keep), []
+    for k in range(len(ops) - 1, -1, -1):
+        rs, ws, d, _o = meta[k]
+        if d is not None and d[0] in ("fn", "load") and not any(w in live for w in ws):
+            continue
+        live.update(rs)
+        out.append(k)
+    if len(out) == len(ops):
+        return ops, meta
+    out.reverse()
+    return [ops[k] for k in out], [meta[k] for k in out]
 
 
 def _fold_samplers(ops, meta, keep):
