@@ -82,33 +82,51 @@ class ActionSpaces:
         self.nx = len(gx) + 2  # a False border: centres off the grid clip onto it
         self.ny = len(gy) + 2
         self.tables = {}
+        # all five action spaces in one table, a bit each: one lookup per object answers all five
+        self.packed = np.zeros(self.ny * self.nx, np.uint8)
+        self.bit = {}
         for arm, kind in (("left", "tap"), ("right", "tap"), ("left", "push"), ("right", "push"), ("both", "push")):
             padded = np.zeros((self.ny, self.nx), bool)
             padded[1:-1, 1:-1] = reachable(arm, kind, X, Y, maps=maps)
             self.tables[(arm, kind)] = padded.ravel()
+            self.bit[(arm, kind)] = len(self.bit)
+            self.packed |= padded.ravel().astype(np.uint8) << self.bit[(arm, kind)]
 
     def __call__(self, arm, kind, x, y):
         """Whether objects centred at (x, y) cm are in ``arm``'s action space for ``kind``."""
-        return self.test(arm, kind, self.cells(x, y))
+        return self.test(arm, kind, self.prepare(x, y))
 
     def cells(self, x, y) -> np.ndarray:
         """Flat table indices of the grid points nearest to (x, y)."""
-        # nearest grid point, shifted by the border; + 1.5 then truncation rounds half up
-        ix = np.clip((np.asarray(x, float) - self.x0) * (1.0 / self.step) + 1.5, 0, self.nx - 1).astype(np.intp)
-        iy = np.clip((np.asarray(y, float) - self.y0) * (1.0 / self.step) + 1.5, 0, self.ny - 1).astype(np.intp)
-        return iy * self.nx + ix
+        # nearest grid point, shifted by the border; + 1.5 then truncation rounds half up (in place
+        # on fresh copies: this runs once per object and block of particles)
+        fx = np.array(x, float)
+        fx -= self.x0
+        fx *= 1.0 / self.step
+        fx += 1.5
+        fy = np.array(y, float)
+        fy -= self.y0
+        fy *= 1.0 / self.step
+        fy += 1.5
+        iy = np.clip(fy, 0, self.ny - 1, out=fy).astype(np.intp)
+        ix = np.clip(fx, 0, self.nx - 1, out=fx).astype(np.intp)
+        return iy * self.nx + ix  # (not in place: x or y may be one number)
 
     # reachable(Arm, Kind, X, Y) == test(Arm, Kind, prepare(X, Y)): the vectorised engine computes
     # prepare once per plan for the same X, Y registers (relaff_drake.dc.vectorized, Compiler.registered)
     prepared = (2, 3)
-    prepare = cells
 
-    def test(self, arm, kind, cells):
-        """Whether the grid cells ``cells`` (from ``cells``) lie in ``arm``'s action space for ``kind``."""
-        table = self.tables.get((arm, kind))
-        if table is None:
-            return np.zeros(np.shape(cells), bool)  # e.g. a two-arm tap: no such action space
-        return table[cells]
+    def prepare(self, x, y) -> np.ndarray:
+        """The action-space bits (uint8, one per action space) of objects centred at (x, y) cm."""
+        return self.packed[self.cells(x, y)]
+
+    def test(self, arm, kind, bits):
+        """Whether ``bits`` (from ``prepare``) say ``arm``'s action space for ``kind`` holds them."""
+        k = self.bit.get((arm, kind))
+        if k is None:
+            return np.zeros(np.shape(bits), bool)  # e.g. a two-arm tap: no such action space
+        out = (np.asarray(bits) >> k) & 1  # 0 or 1: a valid bool array as it is
+        return out.view(bool) if out.ndim else bool(out)
 
     def builtin(self):
         """``reachable/4`` for the engines: the ActionSpaces itself (see ``prepared``): an object's

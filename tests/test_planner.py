@@ -203,12 +203,11 @@ def test_action_spaces_lookup_agrees_with_the_ik_reachability():
         assert (spaces(arm, kind, x, y) == reachable(arm, kind, x, y)).mean() > 0.97, (arm, kind)
     assert not spaces("left", "tap", np.array([400.0]), np.array([-90.0]))[0]  # off the grid: unreachable
     assert not spaces("both", "tap", 0.0, 30.0).any()  # no two-arm tap
-    # the engine's built-in reuses cells only for the very same arrays
-    builtin = spaces.builtin()
-    x2, y2 = x[::-1].copy(), y[::-1].copy()
-    for xs, ys in ((x, y), (x, y), (x2, y2), (x, y)):
-        for arm, kind in spaces.tables:
-            assert (builtin(arm, kind, xs, ys) == spaces(arm, kind, xs, ys)).all()
+    # the engine's form of the built-in: one packed lookup per object, a bit test per action space
+    bits = spaces.prepare(x, y)
+    for arm, kind in spaces.tables:
+        assert (spaces.test(arm, kind, bits) == spaces.tables[(arm, kind)][spaces.cells(x, y)]).all()
+    assert spaces.builtin().prepared == (2, 3) and not spaces.test("both", "tap", bits).any()
 
 
 def test_uniform_choice_picks_the_drawn_true_column_in_either_layout():

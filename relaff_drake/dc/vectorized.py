@@ -122,6 +122,7 @@ class Plan:
     # the same plan with isomorphic ops batched (_batch_ops), for runs on at most small_n particles
     small: "Plan | None" = None
     small_n: int = 0
+    write_spec: tuple | None = None  # VectorEngine._write's grouping of ``writes``
 
     def for_n(self, n: int) -> "Plan":
         """The op list a run on n particles executes: batched ops pay where the fixed cost of a numpy
@@ -1513,6 +1514,7 @@ class VectorEngine:
         self._clause_actions: dict = {}
         self._tmpl: tuple = (-1, {}, [])  # (len(actions) it was built for, action -> template id, templates)
         self._name_cache: tuple = ((), [])
+        self._col_cache: tuple | None = None  # _columns' last answer
         self._bad_templates: set = set()  # (build, template id) whose plan could not be compiled
         self._buffers: dict = {}  # _scratch's work arrays
         self._plan_prior(frozenset())  # compile now: refusals and program errors surface at build
@@ -1752,13 +1754,22 @@ class VectorEngine:
 
     @staticmethod
     def _write(plan, R, value, defined, idx):
-        for row, d, v in plan.writes:
-            if d is False:
-                continue
-            dv = True if d is None else R[d.i]
-            defined[row, idx] = dv
-            if v is not None:
-                value[row, idx] = _get(R, v)
+        spec = plan.write_spec
+        if spec is None:
+            # the rows defined wherever the plan runs (usually all of them) are set in one assignment
+            live = [(row, d, v) for row, d, v in plan.writes if d is not False]
+            always = sorted(row for row, d, _v in live if d is None)
+            if always and always == list(range(always[0], always[-1] + 1)):
+                always = slice(always[0], always[-1] + 1)
+            spec = plan.write_spec = (always, [(row, d.i) for row, d, _v in live if d is not None],
+                                      [(row, v) for row, _d, v in live if v is not None])
+        always, masked, values = spec
+        if always:
+            defined[always, idx] = True
+        for row, di in masked:
+            defined[row, idx] = R[di]
+        for row, v in values:
+            value[row, idx] = _get(R, v)
 
     def action_index(self, action) -> int:
         """Index of an action term (text or term) in ``actions``, adding it if new."""
@@ -1966,18 +1977,8 @@ class VectorEngine:
                     table.setdefault(g, []).append(m2)
             return [(g, cp.m_or(ms)) for g, ms in table.items()]
         plan, runs, _lw = self._eval(ps, "applicable", lit, build, rng or np.random.default_rng(0), None)
-        terms = [g for g, _m in plan.result]
-        if actions is not None:
-            cols = [parse_single(x, "action") if isinstance(x, str) else x for x in actions]
-        else:
-            cols = terms
+        cols, rows = self._columns(plan, actions)
         mat = np.zeros((len(cols), ps.n), bool)  # filled by contiguous rows, returned as its (N, n) transpose
-        by = {g: m for g, m in plan.result}
-        rows: dict = {}  # mask register (None: every particle) -> the columns it fills (e.g. both distances)
-        for j, g in enumerate(cols):
-            m = by.get(g, False)
-            if m is not False:
-                rows.setdefault(None if m is None else m.i, []).append(j)
         for mi, js in rows.items():
             if mi is None:
                 mat[js] = True
@@ -1985,6 +1986,27 @@ class VectorEngine:
             for sl, _m, R in runs:
                 mat[js, sl] = R[mi]  # broadcasts one mask into all its columns at once
         return self._names(cols), mat.T
+
+    def _columns(self, plan, actions):
+        """(column terms, mask register (None: every particle) -> the columns it fills, e.g. both
+        distances of an arm) of an applicability plan. Kept for the last plan and list of action
+        terms, so a caller passing the same list each time (the planner) does not hash its terms."""
+        hit = self._col_cache
+        if (hit is not None and hit[0] is plan and hit[1] is actions
+                and (actions is None or (len(actions) == len(hit[2]) and all(a is b for a, b in zip(actions, hit[2]))))):
+            return hit[3], hit[4]
+        if actions is not None:
+            cols = [parse_single(x, "action") if isinstance(x, str) else x for x in actions]
+        else:
+            cols = [g for g, _m in plan.result]
+        by = {g: m for g, m in plan.result}
+        rows: dict = {}
+        for j, g in enumerate(cols):
+            m = by.get(g, False)
+            if m is not False:
+                rows.setdefault(None if m is None else m.i, []).append(j)
+        self._col_cache = (plan, actions, None if actions is None else tuple(actions), cols, rows)
+        return cols, rows
 
     def _names(self, terms) -> list[str]:
         """Texts of action terms (the applicability matrix's columns); the last list's are kept, so
