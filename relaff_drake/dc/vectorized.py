@@ -1308,10 +1308,11 @@ def _masked_sampler(name, pbase, pregs, mi, oi, cone=(), leaves=()):
     (_fold_samplers); they run here on those particles alone (``leaves``: the registers they read),
     or not at all where the clause applies to none, the common case of a secondary effect."""
     def op(R, E):
-        idx = np.flatnonzero(_full(R[mi], E.n))
+        m = _full(R[mi], E.n)
         out = np.zeros(E.n)
-        if idx.size:
-            full = idx.size == E.n
+        idx = np.flatnonzero(m) if m.any() else ()  # usually nowhere (a secondary effect)
+        if len(idx):
+            full = len(idx) == E.n
             S = R
             if cone:
                 S = list(R)
