@@ -134,8 +134,9 @@ def linearity(args) -> None:
 
 def profile(args) -> None:
     """Where a planning step's time goes (six-object anchor scene): per engine call, the plan runs
-    (each compiled plan is a list of numpy ops run on one group of particles), the ops they execute,
-    the particles per run, and CPU time inside plan runs versus the rest."""
+    (each compiled plan is a list of numpy ops run on one group of particles; small runs execute its
+    batched version), the ops they execute, the particles per run, and CPU time inside plan runs
+    versus the rest."""
     from relaff_drake.dc.vectorized import Plan
 
     scene = anchor_scene(6, 16)
@@ -143,7 +144,7 @@ def profile(args) -> None:
     plan(domain, episodes=args.episodes, horizon=args.horizon, rng=0)
     stats: dict = {}
     current = ["planner"]
-    real_run = Plan.run
+    real_run = Plan.execute
 
     def run(self, env):
         c0 = time.process_time()
@@ -170,7 +171,7 @@ def profile(args) -> None:
             current[0] = "planner"
             return out
         wrapped[name] = call
-    Plan.run = run
+    Plan.execute = run
     try:
         for name, fn in wrapped.items():
             setattr(eng, name, fn)
@@ -180,7 +181,7 @@ def profile(args) -> None:
             plan(domain, episodes=args.episodes, horizon=args.horizon, rng=r + 1)
         total = (time.process_time() - c0) / reps
     finally:
-        Plan.run = real_run
+        Plan.execute = real_run
         for name in wrapped:
             delattr(eng, name)
     print(f"\n## Where the time goes: six-object anchor scene, goal {args.goal}, {1e3 * total:.1f} ms CPU per planning step\n")

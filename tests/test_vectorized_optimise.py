@@ -197,3 +197,23 @@ def test_registered_builtin_preparation_is_computed_once_per_plan_run():
         results.append(eng.applicable(ps, "ok(A):t", rng))
     assert results[0][0] == results[1][0] and _equal(results[0][1], results[1][1])
     assert prepared.prepares == 2 and plain.prepares == 6  # once per object, not once per arm
+
+
+def test_step_of_grouped_particles_skips_the_permutation_with_the_same_numbers():
+    # particles already grouped by action (the planner's first step) run in place; the same particles
+    # interleaved (each group keeping its order) are sorted into the same groups, so after undoing
+    # the interleaving both steps give the same numbers from the same random stream
+    p, acts = _tap_program(6)
+    eng = VectorEngine(p, acts)
+    ps = eng.prior(3000, np.random.default_rng(0))
+    grouped = np.repeat(np.arange(len(acts)), 250)
+    mixed = np.argsort(np.tile(np.arange(250), len(acts)), kind="stable")  # round robin over the groups
+    order = np.argsort(grouped[mixed], kind="stable")
+    assert (mixed[order] == np.arange(3000)).all()  # each group's particles keep their order
+    a = eng.step(ps, grouped, np.random.default_rng(7))
+    assert "pv" not in eng._buffers  # no permuted copy was made
+    b = eng.step(ps.take(mixed), grouped[mixed], np.random.default_rng(7))
+    assert "pv" in eng._buffers
+    inv = np.argsort(mixed)
+    for x, y in ((a.value, b.value[:, inv]), (a.defined, b.defined[:, inv]), (a.log_weights, b.log_weights[inv])):
+        assert _equal(x, y)

@@ -1824,15 +1824,23 @@ class VectorEngine:
             # (views, not copies); undo the permutation at the end
             full = self._full_rows(ps)
             unit, plans = self._step_units(acts, evk, full)
-            # a stable sort of 16-bit keys is a radix sort (10x faster than on int32 / intp keys)
-            order = np.argsort(unit[acts].astype(np.int16 if len(plans) < 2 ** 15 else np.int32), kind="stable")
-            sorted_acts = acts[order]
-            sorted_units = unit[sorted_acts]
+            keys = unit[acts]
+            if (keys[1:] >= keys[:-1]).all():
+                # already grouped (e.g. the planner's first step, its episodes by first action): the
+                # particles need no permutation, and the state is written in place
+                order, sorted_acts, sorted_units, pv, pd = None, acts, keys, ps.value, ps.defined
+                sv, sd = self._new_state(ps, pv, pd)
+            else:
+                # a stable sort of 16-bit keys is a radix sort (10x faster than on int32 / intp keys)
+                order = np.argsort(keys.astype(np.int16 if len(plans) < 2 ** 15 else np.int32), kind="stable")
+                sorted_acts = acts[order]
+                sorted_units = keys[order]
+                # (mode="clip": out= without a bounds-checked buffer; the indices are a permutation)
+                pv = np.take(ps.value, order, axis=1, out=self._scratch("pv", ps.value.shape), mode="clip")
+                # rows defined everywhere read the same in any order (usually all of them): no gather
+                pd = ps.defined if len(full) == ps.defined.shape[0] else np.take(ps.defined, order, axis=1)
+                sv, sd = self._new_state(ps, pv, pd, self._scratch("sv", (len(self.state_names), n)))
             bounds = np.concatenate(([0], np.flatnonzero(np.diff(sorted_units)) + 1, [n]))
-            pv = np.take(ps.value, order, axis=1, out=self._scratch("pv", ps.value.shape))
-            # rows defined everywhere read the same in any order (usually all of them): no gather
-            pd = ps.defined if len(full) == ps.defined.shape[0] else np.take(ps.defined, order, axis=1)
-            sv, sd = self._new_state(ps, pv, pd, self._scratch("sv", (len(self.state_names), n)))
             slw = np.zeros(n)
             for lo, hi in zip(bounds[:-1], bounds[1:]):
                 plan, values = plans[int(sorted_units[lo])]
@@ -1842,11 +1850,14 @@ class VectorEngine:
                     R = plan.run(Env(m, rng, pv[:, sl], pd[:, sl], evv, act))
                     self._write(plan, R, sv, sd, sl)
                     slw[sl] = self._logw(plan, R, m)
-            inv = np.empty(n, np.intp)
-            inv[order] = np.arange(n)
-            value = np.take(sv, inv, axis=1)
-            defined = sd if sd.all() else np.take(sd, inv, axis=1)
-            logw = ps.log_weights + slw[inv]
+            if order is None:
+                value, defined, logw = sv, sd, ps.log_weights + slw
+            else:
+                inv = np.empty(n, np.intp)
+                inv[order] = np.arange(n)
+                value = np.take(sv, inv, axis=1)
+                defined = sd if sd.all() else np.take(sd, inv, axis=1)
+                logw = ps.log_weights + slw[inv]
         for k in evd:
             row = self.state_index.get(k)
             if row is None:
