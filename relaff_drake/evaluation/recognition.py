@@ -1,8 +1,9 @@
 """Action recognition (issue 7, item 4; the paper's section 6.1, Tables 5-7).
 
-In a setting of several objects the robot executes one of the actions applicable there; from the
-coordinates before and after, the learned program gives P(A, ObjMain | O, E) over the applicable
-(action, main object) pairs, uniform prior. The predicted pair is the argmax; the predicted object
+In a setting of several objects the robot executes one of the actions applicable there (its own
+applicability clauses, e.g. planning/applicability.dc: the arm's action space, no occluding object;
+see Domain); from the coordinates before and after, the learned program gives P(A, ObjMain | O, E)
+over those (action, main object) pairs, uniform prior. The predicted pair is the argmax; the predicted object
 sums the posterior over actions, the predicted action (kind, arm, distance) sums it over objects,
 as the paper does.
 
