@@ -125,8 +125,9 @@ def run_episode(scene: Scene, goal, options, *, model: str | Path | None = None,
         if len(actions) >= options.max_actions:
             break
         t0 = time.perf_counter()
+        # the episodes never look past the budget (as the AffordancePlanner of the physics loop)
         result = plan_with(getattr(options, "planner", DEFAULT_PLANNER), domain, believed, episodes=episodes,
-                           horizon=horizon, rng=rng)
+                           horizon=min(horizon, options.max_actions - len(actions)), rng=rng)
         plan_seconds.append(round(time.perf_counter() - t0, 6))
         if result.best is None:
             reason = "no applicable action"

@@ -8,7 +8,9 @@ WorldModel, the robot's model of the world that it shares with the state estimat
 Whenever a belief arrives that includes the effect of the last command (``belief.command_id``), the
 planner decides once: stop when the goal holds under the belief (the weighted majority of its
 particles) or the action budget is spent, else plan from the belief's particles and send the best
-action to the executor, on the object's believed pose. It never reads the simulator's state. Its mode,
+action to the executor, on the object's believed pose. The planning horizon is d or the actions
+left in the budget, whichever is fewer: a plan that needs more actions than are left is worth no
+more than none (with one action left, the action likeliest to reach the goal at once is best). It never reads the simulator's state. Its mode,
 the command it sent and the steps taken live in abstract state, updated by a periodic unrestricted
 event; every random number comes from a generator in that state.
 """
@@ -256,7 +258,9 @@ class AffordancePlanner(LeafSystem):
             return finish("budget")
         t0 = time.perf_counter()
         allowed = None if not st.blocked else [a for a in domain.actions if a not in st.blocked]
-        result = plan_with(self.planner, domain, ps, episodes=self.episodes, horizon=self.horizon, rng=rng,
+        # the episodes never look past the budget: with one action left, only the goal after it counts
+        horizon = min(self.horizon, self.max_actions - n_sent)
+        result = plan_with(self.planner, domain, ps, episodes=self.episodes, horizon=horizon, rng=rng,
                            first_actions=allowed)
         result.seconds = time.perf_counter() - t0
         if result.best is None:

@@ -153,3 +153,30 @@ def test_model_world_episodes_share_a_domain_without_changing_results():
     assert len(model_world._DOMAINS) == 1
     assert strip(warm_b) == strip(cold_b)  # b starts from its own coordinates, not a's
     assert warm_b["final"] != rec_a["final"]
+
+
+def test_the_loops_never_plan_past_the_action_budget(monkeypatch):
+    # d = 4, budget 2: the first step plans 2 actions ahead, the second 1 (a plan that needs more
+    # actions than are left is worth no more than none)
+    import planning.model_world as model_world
+
+    horizons = []
+    real = model_world.plan_with
+
+    def spy(planner, domain, start, **kw):
+        horizons.append(kw["horizon"])
+        return real(planner, domain, start, **kw)
+
+    monkeypatch.setattr(model_world, "plan_with", spy)
+    far = {"frame": "table", "objects": [{"id": "o1", "model": "sprism_a", "x": 10, "y": 25},
+                                         {"id": "o2", "model": "sprism_a", "x": -25, "y": 55}]}
+    rec = run_episode(parse_scene(far, "far"), 1, EpisodeOptions(seed=1, world="model", max_actions=2),
+                      model=MODEL, episodes=50, horizon=4)
+    assert rec["actions"] and horizons == [2, 1][:len(rec["actions"])] and len(horizons) == len(rec["actions"])
+
+
+def test_model_world_episode_with_the_search_planner():
+    rec = run_episode(parse_scene(PAPER, "paper"), 1,
+                      EpisodeOptions(seed=5, world="model", perception="truth", planner="search"), model=MODEL)
+    check_episode_result(rec)
+    assert rec["success"] and rec["actions"][0].startswith("push(o1,")
