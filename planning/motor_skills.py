@@ -4,8 +4,11 @@ An action starts at the object's landmark point for its direction (the side poin
 near point for a push), taken from what the robot *believes* about the object (``ObjectBelief``:
 table frame, cm, degrees). The hand's contact point is placed ``PRE_ACTION_GAP_CM`` before that
 point, then moves in a straight Cartesian line by the action's distance, releases and retreats
-home. Joint targets come from Drake's ``InverseKinematics`` (SNOPT) on a robot-only plant, solved
-at knots along each path and joined by cubic splines; the plant's PD actuators track them.
+home. Between home and the object the paddles travel above the boxes and come down over the
+pre-action pose, checked by forward kinematics (they must not touch the object, a neighbour or the
+table before the stroke: a touch fires the force trigger). Joint targets come from Drake's
+``InverseKinematics`` (SNOPT) on a robot-only plant, solved at knots along each path and joined by
+cubic splines; the plant's PD actuators track them.
 
 A plan is a list of ``Segment``s (joint-space knots and times); the ActionExecutor
 (planning/action_executor.py) plays them and stops a guarded segment on unexpected contact.
@@ -13,6 +16,7 @@ A plan is a list of ``Segment``s (joint-space knots and times); the ActionExecut
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -20,8 +24,10 @@ import numpy as np
 
 from models import robot as R
 from relaff_drake.actions import Action
+from relaff_drake.catalogue import CATALOGUE
 from relaff_drake.errors import UserError
-from relaff_drake.frames import table_to_world_point, table_to_world_vector, world_to_table_xy
+from relaff_drake.frames import (table_to_world_point, table_to_world_vector, world_to_table_xy,
+                                 yaw_table_to_world)
 from relaff_drake.scene import footprint_corners
 
 # Where the hand meets the object: height of the contact point above the table, and how far before
@@ -34,8 +40,22 @@ APPROACH_LIFT_M = 0.14
 APPROACH_BACK_M = 0.03
 RELEASE_BACK_M = 0.02
 RETREAT_LIFT_M = 0.10
-# Joint-space moves between home and the table pass the hands this high over the table (m).
+# The hands move between home and above the object with their contact point this high over the
+# table (m): every point of the paddle is within 0.112 m of it, so whatever the hand's orientation
+# it clears the tallest box (9 cm) by more than 4 cm. Their speed there (m/s).
 TRANSIT_HEIGHT_M = 0.26
+TRANSIT_SPEED_M_S = 0.8
+# Outside the column above the pre-action pose, the paddle's lowest corner stays this high (m): the
+# tallest box of the catalogue and 2 cm.
+CLEAR_OF_BOXES_M = max(m.size_cm[2] for m in CATALOGUE.values()) / 100.0 + 0.02
+# A move between two postures is cut into at most 2**MOVE_SPLITS joint-space pieces, through IK
+# postures with the hands high, until no piece takes the paddle below its floor (less this
+# tolerance); its knots are at most MOVE_KNOT_RAD apart in every joint.
+MOVE_SPLITS = 4
+MOVE_TOLERANCE_M = 0.01
+MOVE_KNOT_RAD = 0.15
+# The heights (m) a midpoint posture's hands are raised to, tried in turn (0: where they are).
+MOVE_MID_HEIGHTS_M = (TRANSIT_HEIGHT_M, 0.22, 0.18, 0.0)
 # Two-arm push: hand centres spaced by the object's width less one hand, at least this (cm).
 TWO_ARM_MIN_SPACING_CM = 7.5
 HAND_WIDTH_CM = R.HAND_WIDTH_M * 100
@@ -43,12 +63,15 @@ HAND_WIDTH_CM = R.HAND_WIDTH_M * 100
 STROKE_SPEED_M_S = 0.25
 JOINT_SPEED_RAD_S = 4.0
 # Durations (s) of the short Cartesian pieces: the descent onto the pre-action pose, the release
-# off the object, the lift that starts the retreat.
+# off the object.
 DESCENT_S = 0.3
 RELEASE_S = 0.2
-LIFT_S = 0.3
 MIN_SEGMENT_S = 0.3
 KNOT_SPACING_M = 0.02
+# The shortest knot step a free (position-only) line tries before it gives up.
+MIN_FREE_STEP_M = 0.004
+# A hand rising beside the object may reach this much further towards it than where it started (m).
+BEHIND_SLACK_M = 0.003
 # Consecutive knots of a Cartesian line may differ by at most this in any joint (no branch jumps).
 MAX_KNOT_JUMP_RAD = 0.5
 # IK tolerances: contact point within 2 mm; the face normal within 30 degrees of the stroke
@@ -68,6 +91,12 @@ IK_RESTARTS = 6
 TABLE_CLEARANCE_M = 0.008
 PADDLE_CORNERS_H = [np.array([sx * R.HAND_THICKNESS_M / 2, sy * R.HAND_WIDTH_M / 2, z])
                     for sx in (-1, 1) for sy in (-1, 1) for z in (0.0, -R.HAND_M)]
+# Points on the paddle's surface (hand frame), for checking it against the object acted on.
+PADDLE_POINTS_H = np.array([[x, y, z] for x in np.linspace(-1, 1, 3) * R.HAND_THICKNESS_M / 2
+                            for y in np.linspace(-1, 1, 4) * R.HAND_WIDTH_M / 2
+                            for z in np.linspace(0.0, -R.HAND_M, 8)])
+# On the way to the pre-action pose the paddle keeps this far from the believed box (m).
+TARGET_MARGIN_M = 0.005
 # Home: both hands raised beside the shoulders, out of the workspace.
 HOME_CONTACT_W = {"right": (0.42, 0.20, 0.22), "left": (-0.42, 0.20, 0.22)}
 
@@ -86,6 +115,30 @@ class ObjectBelief:
     y: float
     yaw_deg: float
     size_cm: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class BoxObstacle:
+    """A box standing on the table (world, m): centre of its footprint, yaw about Z, half sizes."""
+
+    centre_W: np.ndarray
+    yaw_rad: float
+    half_m: np.ndarray
+
+    @staticmethod
+    def from_belief(belief: ObjectBelief, margin_m: float = TARGET_MARGIN_M) -> "BoxObstacle":
+        sx, sy, sz = (v / 100.0 for v in belief.size_cm)
+        return BoxObstacle(table_to_world_point(belief.x, belief.y, 0.0), yaw_table_to_world(belief.yaw_deg),
+                           np.array([sx / 2 + margin_m, sy / 2 + margin_m, sz + margin_m]))
+
+    def contains_any(self, p_W: np.ndarray) -> bool:
+        """Whether any of the points (rows, world) lies inside the box (its height: 0 to half_m[2])."""
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        d = p_W - self.centre_W
+        x = c * d[:, 0] + s * d[:, 1]
+        y = -s * d[:, 0] + c * d[:, 1]
+        inside = (np.abs(x) < self.half_m[0]) & (np.abs(y) < self.half_m[1]) & (d[:, 2] < self.half_m[2])
+        return bool(inside.any())
 
 
 @dataclass(frozen=True)
@@ -180,18 +233,25 @@ class Segment:
     times: np.ndarray
     knots: np.ndarray
     guarded: bool  # stop on unexpected contact (approach and retreat)
+    # "c2": a C2 cubic spline (smooth; it can overshoot between unevenly timed knots: the stroke,
+    # the release); "shape": shape-preserving cubic, every joint monotone between knots (it stays
+    # on the checked path: the approach and the retreat).
+    interpolation: str = "c2"
 
     @property
     def duration(self) -> float:
         return float(self.times[-1])
 
     def trajectory(self):
-        """A C2 cubic spline through the knots with zero end velocities (pydrake PiecewisePolynomial)."""
+        """The knots as a pydrake PiecewisePolynomial with zero end velocities (``interpolation``)."""
         from pydrake.trajectories import PiecewisePolynomial
 
         n = self.knots.shape[1]
         if len(self.times) < 2:
             return PiecewisePolynomial(self.knots[0].reshape(n, 1))
+        if self.interpolation == "shape":
+            return PiecewisePolynomial.CubicShapePreserving(self.times, self.knots.T,
+                                                            zero_end_point_derivatives=True)
         return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
             self.times, self.knots.T, np.zeros(n), np.zeros(n))
 
@@ -259,7 +319,7 @@ class ArmIK:
 
     def solve(self, arm: str, kind: str | None, p_WC: np.ndarray, d_W: np.ndarray | None,
               q_seed: np.ndarray, restarts: int = IK_RESTARTS, finger_mode: str | None = None,
-              ) -> np.ndarray | None:
+              behind: tuple[np.ndarray, float] | None = None) -> np.ndarray | None:
         """Joint angles putting ``arm``'s contact point at p_WC with its ``kind`` face towards d_W.
 
         The other arm keeps its angles from ``q_seed``; the solution stays close to ``q_seed``.
@@ -271,6 +331,8 @@ class ArmIK:
             q_seed: 14 joint angles to start from (and stay near).
             restarts: random restarts after a failed first try (per finger mode).
             finger_mode: "level" | "down" (FINGER_MODES), or None to try both.
+            behind: (u_W, limit): every paddle corner c keeps c . u_W <= limit (m), i.e. stays
+                behind a vertical plane across the horizontal unit vector u_W.
         Returns:
             14 joint angles, or None when no solution was found.
         """
@@ -279,7 +341,7 @@ class ArmIK:
         modes = [None] if d_W is None else ([finger_mode] if finger_mode else list(FINGER_MODES))
         mine = self.arm_index[arm]
         for mode in modes:
-            prog, q = self._program(arm, kind, p_WC, d_W, q_seed, mode)
+            prog, q = self._program(arm, kind, p_WC, d_W, q_seed, mode, behind)
             for attempt in range(1 + restarts):
                 guess = np.array(q_seed, dtype=float)
                 if attempt > 0:
@@ -290,7 +352,7 @@ class ArmIK:
                     return result.GetSolution(q)
         return None
 
-    def _program(self, arm, kind, p_WC, d_W, q_seed, mode):
+    def _program(self, arm, kind, p_WC, d_W, q_seed, mode, behind=None):
         from pydrake.multibody.inverse_kinematics import InverseKinematics
 
         ik = InverseKinematics(self.plant, with_joint_limits=True)
@@ -312,6 +374,14 @@ class ArmIK:
         for corner in PADDLE_CORNERS_H:
             ik.AddPositionConstraint(H, corner, W, np.array([-np.inf, -np.inf, TABLE_CLEARANCE_M]),
                                      np.array([np.inf, np.inf, np.inf]))
+        if behind is not None:
+            from pydrake.math import RigidTransform, RotationMatrix
+
+            u, limit = behind
+            X_WA = RigidTransform(RotationMatrix(np.column_stack([u, np.cross([0.0, 0.0, 1.0], u), [0, 0, 1.0]])),
+                                  np.zeros(3))  # frame A's x axis along u
+            for corner in PADDLE_CORNERS_H:
+                ik.AddPositionConstraint(H, corner, W, X_WA, np.full(3, -np.inf), np.array([limit, np.inf, np.inf]))
         prog = ik.get_mutable_prog()
         other = self.arm_index["left" if arm == "right" else "right"]
         prog.AddBoundingBoxConstraint(q_seed[other], q_seed[other], q[other])
@@ -411,38 +481,61 @@ class MotorSkills:
                 return sol
         return first
 
-    def _joint_move(self, q0: np.ndarray, q1: np.ndarray, name: str, guarded: bool,
-                    arms: tuple[str, ...] = (), via: str = "end") -> Segment:
-        """A joint-space move q0 -> q1 (minimum-jerk timing). For the hands in ``arms`` it passes
-        through a posture with those hands TRANSIT_HEIGHT_M above the table over the move's table
-        end (``via`` "end": over q1's hands, "start": over q0's), so that the paddles clear other
-        objects (a plain joint interpolation can sweep low)."""
-        mid = self._transit_posture(q0, q1, arms, via) if arms else None
-        path = [q0, q1] if mid is None else [q0, mid, q1]
-        dq = sum(float(np.max(np.abs(b - a))) for a, b in zip(path[:-1], path[1:]))
-        T = max(MIN_SEGMENT_S, 1.5 * dq / JOINT_SPEED_RAD_S)
-        taus = np.linspace(0.0, 1.0, 9)
-        s = min_jerk(taus)
-        if mid is None:
-            knots = q0[None, :] + (q1 - q0)[None, :] * s[:, None]
-        else:  # piecewise-linear in joint space through mid, timed by s
-            d1 = float(np.max(np.abs(mid - q0)))
-            frac = d1 / max(dq, 1e-9)
-            knots = np.array([q0 + (mid - q0) * (v / frac) if v < frac else
-                              mid + (q1 - mid) * (v - frac) / max(1 - frac, 1e-9) for v in s])
-        return Segment(name, taus * T, knots, guarded)
+    def _free_line(self, strokes: list[HandStroke], q0: np.ndarray, ends: dict, name: str,
+                   behind: bool = False, avoid: BoxObstacle | None = None) -> Segment:
+        """The acting hands' contact points in straight lines from where they are at q0 to ends[arm]
+        (world), the face free: position-only IK, each knot from the last without restarts (so the
+        hand keeps its orientation as far as it can and never jumps to another posture branch),
+        the step halved down to MIN_FREE_STEP_M where the solver does not follow; the line ends
+        early where the arm cannot go on. The hand moves with minimum-jerk timing, no faster
+        than TRANSIT_SPEED_M_S nor its joints than JOINT_SPEED_RAD_S. With ``behind`` no paddle
+        corner comes nearer the object (further along the stroke's direction) than at q0, by
+        more than BEHIND_SLACK_M: a hand rising beside the object turns its fingers away from it;
+        with ``avoid`` the line also ends where a paddle would enter that box."""
+        starts = {s.arm: self.ik.contact_point_W(s.arm, s.kind, q0) for s in strokes}
+        limits = {s.arm: (s.direction_W, self._front_m(s, q0) + BEHIND_SLACK_M) if behind else None
+                  for s in strokes}
+        length = max(float(np.linalg.norm(ends[s.arm] - starts[s.arm])) for s in strokes)
+        if length < 1e-3:
+            return Segment(name, np.array([0.0]), np.array([q0]), True)
+        q, f = np.array(q0, dtype=float), 0.0
+        knots, fracs = [q], [0.0]
+        step = KNOT_SPACING_M / length
+        while f < 1.0 - 1e-9:
+            f_next = min(1.0, f + step)
+            sol = q
+            for s in strokes:
+                p = starts[s.arm] + (ends[s.arm] - starts[s.arm]) * f_next
+                sol = self.ik.solve(s.arm, s.kind, p, None, sol, restarts=0, behind=limits[s.arm])
+                if sol is None:
+                    break
+            if sol is None or np.max(np.abs(sol - q)) > MAX_KNOT_JUMP_RAD or self._hits(strokes, sol, avoid):
+                if step * length <= MIN_FREE_STEP_M:
+                    break
+                step /= 2
+                continue
+            q, f = sol, f_next
+            knots.append(q)
+            fracs.append(f)
+            step = KNOT_SPACING_M / length
+        if len(knots) < 2:
+            return Segment(name, np.array([0.0]), np.array([q0]), True)
+        knots = np.array(knots)
+        reached = fracs[-1] * length
+        dq = float(np.sum(np.max(np.abs(np.diff(knots, axis=0)), axis=1)))
+        T = max(MIN_SEGMENT_S, 1.5 * reached / TRANSIT_SPEED_M_S, 1.5 * dq / JOINT_SPEED_RAD_S)
+        # The time at which the minimum-jerk profile reaches each knot's fraction of the way.
+        grid = np.linspace(0.0, 1.0, 201)
+        taus = np.interp(np.array(fracs) / fracs[-1], min_jerk(grid), grid)
+        return Segment(name, taus * T, knots, True)
 
-    def _transit_posture(self, q0, q1, arms, via):
-        q_table = q1 if via == "end" else q0
-        q = q_table.copy()
-        for arm in arms:
-            p = self.ik.contact_point_W(arm, "tap", q_table)
-            p[2] = max(p[2], TRANSIT_HEIGHT_M)
-            sol = self.ik.solve(arm, None, p, None, q, restarts=1)
-            if sol is None:
-                return None
-            q = sol
-        return q
+    def _up(self, strokes: list[HandStroke], q: np.ndarray, height_m: float) -> dict:
+        """Each acting hand's contact point at q, raised to at least ``height_m`` (world)."""
+        out = {}
+        for s in strokes:
+            p = self.ik.contact_point_W(s.arm, s.kind, q)
+            out[s.arm] = np.array([p[0], p[1], max(p[2], height_m)])
+        return out
 
     def plan(self, action: Action, belief: ObjectBelief, q_now: np.ndarray,
              strokes: list[HandStroke] | None = None) -> ActionPlan:
@@ -469,20 +562,23 @@ class MotorSkills:
                     f"{action.kind} (no IK solution for the pre-action pose at table "
                     f"({_table_cm(s.start_W)}) cm)")
             q_pre = sol
-        # The descent onto the pre-action pose is planned backwards, lifting from q_pre in its own
-        # posture branch as far as the arm reaches (up to APPROACH_LIFT_M), then reversed.
+        # The approach comes from above (a joint-space move from home swept the paddle through boxes
+        # and the table: issue 7). From q_pre backwards: the descent (the action's face kept, as far
+        # up as the arm reaches in the pre-action pose's posture branch, at most APPROACH_LIFT_M,
+        # and APPROACH_BACK_M behind) and the climb (face free) towards TRANSIT_HEIGHT_M; from
+        # q_now to the climb's top a move that keeps the paddles above the boxes (``_high_move``).
         starts = {s.arm: s.start_W for s in strokes}
         above = {s.arm: s.start_W + np.array([0, 0, APPROACH_LIFT_M]) - s.direction_W * APPROACH_BACK_M
                  for s in strokes}
-        lift, _ = self._line(strokes, starts, above, q_pre, DESCENT_S, "approach", guarded=True, allow_short=True)
-        T = lift.duration
-        descent_times = T - lift.times[::-1] if len(lift.times) > 1 else np.array([0.0])
-        descent_knots = lift.knots[::-1]
-        approach_1 = self._joint_move(q_now, descent_knots[0], "approach", guarded=True,
-                                      arms=action.arms_used)
-        t1 = approach_1.duration
-        segments.append(Segment("approach", np.concatenate([approach_1.times, t1 + descent_times[1:]]),
-                                np.vstack([approach_1.knots, descent_knots[1:]]), True))
+        descent, _ = self._line(strokes, starts, above, q_pre, DESCENT_S, "approach", guarded=True, allow_short=True)
+        target = BoxObstacle.from_belief(belief)
+        top = self._up(strokes, descent.knots[-1], TRANSIT_HEIGHT_M)
+        # Rising with the fingers kept from swinging towards the object, else (near the body the
+        # folded arm cannot) any way that misses it: whichever gets the paddle higher.
+        climb = max((self._free_line(strokes, descent.knots[-1], top, "approach", behind=b, avoid=target)
+                     for b in (True, False)), key=lambda c: self._lowest_m(strokes, c.knots[-1]))
+        over = self._high_move(strokes, q_now, climb.knots[-1], "approach", avoid=target)
+        segments.append(_joined("approach", True, [over, _reversed(climb), _reversed(descent)]))
         q = segments[-1].knots[-1]
 
         D = action.distance_cm / 100.0
@@ -505,13 +601,129 @@ class MotorSkills:
         return ActionPlan(action, segments, notes)
 
     def plan_retreat(self, q_now: np.ndarray, strokes: list[HandStroke]) -> list[Segment]:
-        """Lift the acting hands straight up, then move every joint home (guarded)."""
-        here = {s.arm: self.ik.contact_point_W(s.arm, s.kind, q_now) for s in strokes}
-        up = {a: p + np.array([0, 0, RETREAT_LIFT_M]) for a, p in here.items()}
-        lift, _ = self._line(strokes, here, up, q_now, LIFT_S, "retreat", guarded=True, allow_short=True,
-                             keep_face=False)
-        home = self._joint_move(lift.knots[-1], self.q_home, "retreat", guarded=True,
-                                arms=tuple(s.arm for s in strokes), via="start")
-        t1 = lift.duration
-        return [Segment("retreat", np.concatenate([lift.times, t1 + home.times[1:]]),
-                        np.vstack([lift.knots, home.knots[1:]]), True)]
+        """Lift the acting hands straight up (at least RETREAT_LIFT_M, towards TRANSIT_HEIGHT_M),
+        then every joint home by a move that keeps the paddles above the boxes (guarded)."""
+        lift_to = {a: np.array([p[0], p[1], max(p[2] + RETREAT_LIFT_M, TRANSIT_HEIGHT_M)])
+                   for a, p in self._points(strokes, q_now).items()}
+        lift = self._free_line(strokes, q_now, lift_to, "retreat", behind=True)
+        front = {s.arm: self._front_m(s, q_now) + BEHIND_SLACK_M for s in strokes}
+        home = self._high_move(strokes, lift.knots[-1], self.q_home, "retreat", front)
+        return [_joined("retreat", True, [lift, home])]
+
+    def _points(self, strokes: list[HandStroke], q: np.ndarray) -> dict:
+        """Each acting hand's contact point at q (world)."""
+        return {s.arm: self.ik.contact_point_W(s.arm, s.kind, q) for s in strokes}
+
+    def _corners_W(self, arm: str, q: np.ndarray) -> np.ndarray:
+        """The eight corners of ``arm``'s paddle at q (world, m), one a row."""
+        self.ik.plant.SetPositions(self.ik.context, q)
+        X_WH = self.ik.plant.CalcRelativeTransform(self.ik.context, self.ik.plant.world_frame(),
+                                                   self.ik.hand_frame[arm])
+        return X_WH.multiply(np.array(PADDLE_CORNERS_H).T).T
+
+    def _front_m(self, s: HandStroke, q: np.ndarray) -> float:
+        """How far the paddle of stroke ``s``'s hand reaches along the stroke's direction at q (m)."""
+        return float(np.max(self._corners_W(s.arm, q) @ s.direction_W))
+
+    def _hits(self, strokes: list[HandStroke], q: np.ndarray, box: BoxObstacle | None) -> bool:
+        """Whether an acting hand's paddle at q enters ``box`` (None: nothing to hit)."""
+        if box is None:
+            return False
+        self.ik.plant.SetPositions(self.ik.context, q)
+        for s in strokes:
+            X_WH = self.ik.plant.CalcRelativeTransform(self.ik.context, self.ik.plant.world_frame(),
+                                                       self.ik.hand_frame[s.arm])
+            if box.contains_any(X_WH.multiply(PADDLE_POINTS_H.T).T):
+                return True
+        return False
+
+    def _lowest_m(self, strokes: list[HandStroke], q: np.ndarray) -> float:
+        """The height of the lowest paddle corner of the acting hands at q (m)."""
+        return min(float(np.min(self._corners_W(s.arm, q)[:, 2])) for s in strokes)
+
+    def _high_move(self, strokes: list[HandStroke], q0: np.ndarray, q1: np.ndarray, name: str,
+                   front: dict | None = None, avoid: BoxObstacle | None = None) -> Segment:
+        """A joint-space move q0 -> q1 that keeps the paddles up: the lowest paddle corner stays
+        above its floor, CLEAR_OF_BOXES_M (lower only towards an end that is itself lower: the
+        ends' heights interpolated), and a paddle lower than that reaches no further along its
+        stroke than ``front[arm]`` (m; the object is beyond) nor enters the box ``avoid``, checked
+        by forward kinematics along the way. Where a straight joint-space interpolation does not,
+        it goes through an IK posture with the hands high (MOVE_MID_HEIGHTS_M) above a midpoint,
+        and each half is treated the same way (up to MOVE_SPLITS times; past that, or with no
+        such posture, the piece is taken as it is). Minimum-jerk timing over the whole path, no
+        joint faster than JOINT_SPEED_RAD_S."""
+        q0, q1 = np.asarray(q0, dtype=float), np.asarray(q1, dtype=float)
+        low0, low1 = self._lowest_m(strokes, q0), self._lowest_m(strokes, q1)
+
+        def ok(q, u):
+            floor = min(CLEAR_OF_BOXES_M, low0 + (low1 - low0) * u) - MOVE_TOLERANCE_M
+            for s in strokes:
+                c = self._corners_W(s.arm, q)
+                low = float(np.min(c[:, 2]))
+                if low < floor:
+                    return False
+                if front and low < CLEAR_OF_BOXES_M and float(np.max(c @ s.direction_W)) > front[s.arm]:
+                    return False
+            return not self._hits(strokes, q, avoid)
+
+        def clear(a, ua, b, ub):
+            return all(ok(a + (b - a) * t, ua + (ub - ua) * t) for t in np.linspace(0.0, 1.0, 11)[1:-1])
+
+        def midpoint(a, b, u):
+            # Hands above the midpoint of the ends' contact points, or above where the joint-space
+            # midpoint puts them (the first can be too close to the shoulder to reach), high up.
+            mid = (a + b) / 2
+            pa, pb, pm = self._points(strokes, a), self._points(strokes, b), self._points(strokes, mid)
+            places = [{arm: (pa[arm] + pb[arm]) / 2 for arm in pa}, pm]
+            for place, height in itertools.product(places, MOVE_MID_HEIGHTS_M):
+                targets = {arm: np.array([p[0], p[1], max(p[2], height)]) for arm, p in place.items()}
+                for seed, restarts in ((mid, 0), (a, 0), (b, 0), (mid, 1)):
+                    q = seed
+                    for s in strokes:
+                        q = self.ik.solve(s.arm, s.kind, targets[s.arm], None, q, restarts=restarts)
+                        if q is None:
+                            break
+                    if q is not None and ok(q, u):
+                        return q
+            return None
+
+        def split(a, ua, b, ub, depth):
+            if depth == 0 or clear(a, ua, b, ub):
+                return [a, b]
+            um = (ua + ub) / 2
+            mid = midpoint(a, b, um)
+            if mid is None:
+                return [a, b]
+            return split(a, ua, mid, um, depth - 1)[:-1] + split(mid, um, b, ub, depth - 1)
+
+        path = split(q0, 0.0, q1, 1.0, MOVE_SPLITS)
+        # Knots at most MOVE_KNOT_RAD apart on the pieces, so the spline stays on the checked lines.
+        knots = [q0]
+        for a, b in zip(path[:-1], path[1:]):
+            n = max(1, int(math.ceil(np.max(np.abs(b - a)) / MOVE_KNOT_RAD)))
+            knots.extend(a + (b - a) * (i / n) for i in range(1, n + 1))
+        knots = np.array(knots)
+        dist = np.concatenate([[0.0], np.cumsum(np.max(np.abs(np.diff(knots, axis=0)), axis=1))])
+        if dist[-1] < 1e-9:
+            return Segment(name, np.array([0.0]), knots[:1], True)
+        T = max(MIN_SEGMENT_S, 1.5 * dist[-1] / JOINT_SPEED_RAD_S)
+        grid = np.linspace(0.0, 1.0, 201)
+        taus = np.interp(dist / dist[-1], min_jerk(grid), grid)
+        return Segment(name, taus * T, knots, True)
+
+
+def _reversed(seg: Segment) -> Segment:
+    """The same path backwards in time."""
+    return Segment(seg.name, seg.duration - seg.times[::-1], seg.knots[::-1].copy(), seg.guarded)
+
+
+def _joined(name: str, guarded: bool, pieces: list[Segment]) -> Segment:
+    """Segments played one after the other (each starts at the knot where the last one ended)."""
+    times, knots = [pieces[0].times], [pieces[0].knots]
+    t = pieces[0].duration
+    for p in pieces[1:]:
+        if len(p.times) > 1:
+            times.append(t + p.times[1:])
+            knots.append(p.knots[1:])
+            t += p.duration
+    return Segment(name, np.concatenate(times), np.vstack(knots), guarded, "shape")

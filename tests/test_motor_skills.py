@@ -137,3 +137,66 @@ def test_executor_force_trigger_stops_the_approach(skills):
     assert "stroke" not in phases  # the approach was cut, no stroke was made
     assert st.stopped_by_force in ("approach", "retreat")
     assert st.phase == "done"
+
+
+# --- the approach and the retreat keep the paddle off the boxes and the table (issue 7) ---------------------
+# A step of the physics evaluation whose push the force trigger stopped: the old joint-space move from
+# home swept the right paddle through the neighbour o1 on its way to o2 (eval/physics, g1_n2_c07).
+NEAR_PUSH = [("o1", "bprism_a", -25.1, 28.0), ("o2", "bprism_a", 24.4, 21.2)]
+
+
+def _samples(skills, segment, arm, n=120):
+    traj = segment.trajectory()
+    for t in np.linspace(0.0, segment.duration, n):
+        q = traj.value(t).ravel()
+        yield q, skills._corners_W(arm, q), skills.ik.contact_point_W(arm, "push", q)
+
+
+def test_approach_stays_above_the_boxes_until_over_the_pre_action_pose(skills):
+    action = parse_action("push(o2,right,15)")
+    b = M.ObjectBelief(24.4, 21.2, 0.0, (4.0, 14.5, 9.0))
+    plan = skills.plan(action, b, skills.q_home)
+    (stroke,) = M.hand_strokes(action, b)
+    target = M.BoxObstacle.from_belief(b, margin_m=0.0)
+    for q, corners, p in _samples(skills, plan.segments[0], "right"):
+        assert corners[:, 2].min() > M.TABLE_CLEARANCE_M - 0.002  # never into the table
+        assert not skills._hits([stroke], q, target)  # never into the object it will push
+        if corners[:, 2].min() < M.CLEAR_OF_BOXES_M - M.MOVE_TOLERANCE_M:
+            # Low only in the column above the pre-action pose, where the descent is.
+            assert np.linalg.norm((p - stroke.start_W)[:2]) < 0.06, p
+
+
+def test_retreat_lifts_before_it_goes_home(skills):
+    action = parse_action("push(o2,right,15)")
+    b = M.ObjectBelief(24.4, 21.2, 0.0, (4.0, 14.5, 9.0))
+    plan = skills.plan(action, b, skills.q_home)
+    retreat = plan.segments[-1]
+    start = skills.ik.contact_point_W("right", "push", retreat.knots[0])
+    for q, corners, p in _samples(skills, retreat, "right"):
+        if corners[:, 2].min() < M.CLEAR_OF_BOXES_M - M.MOVE_TOLERANCE_M:
+            assert np.linalg.norm((p - start)[:2]) < 0.06, p  # low only right above where it pushed
+    np.testing.assert_allclose(retreat.knots[-1], skills.q_home)
+
+
+def test_high_move_goes_over_what_a_joint_interpolation_sweeps_through(skills):
+    # Home to a posture above the table's right front: the straight joint-space path dips low.
+    (s,) = M.hand_strokes(parse_action("push(o2,right,15)"), M.ObjectBelief(24.4, 21.2, 0.0, (4.0, 14.5, 9.0)))
+    q_pre = skills._solve_start(s, skills.q_home)
+    line = [skills.q_home + (q_pre - skills.q_home) * t for t in np.linspace(0, 1, 21)]
+    assert min(skills._lowest_m([s], q) for q in line[:-4]) < M.CLEAR_OF_BOXES_M - 0.03  # the old sweep
+    up = skills._free_line([s], q_pre, skills._up([s], q_pre, M.TRANSIT_HEIGHT_M), "approach")
+    move = skills._high_move([s], skills.q_home, up.knots[-1], "approach")
+    low = [skills._lowest_m([s], q) for q, _, _ in _samples(skills, move, "right")]
+    assert min(low) > min(M.CLEAR_OF_BOXES_M, skills._lowest_m([s], up.knots[-1])) - M.MOVE_TOLERANCE_M - 0.005
+
+
+def test_near_push_is_not_stopped_and_moves_its_object():
+    from diagrams.run_action import simulate_action
+    from relaff_drake.scene import parse_scene
+
+    scene = parse_scene({"objects": [dict(zip(("id", "model", "x", "y"), o)) for o in NEAR_PUSH]})
+    out = simulate_action(scene, parse_action("push(o2,right,15)"), check_reach=False)
+    assert out.status.stopped_by_force is None  # was "approach": the paddle hit o1 on the way
+    dx, dy = out.displacement("o2")
+    assert 10.0 < dy < 18.0
+    assert np.hypot(*out.displacement("o1")) < 0.5  # the neighbour is left alone
