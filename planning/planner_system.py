@@ -228,7 +228,9 @@ class AffordancePlanner(LeafSystem):
         sent = -1 if st.command is None else st.command.command_id
         if belief.command_id < sent or not (status.finished and status.command_id == sent):
             return  # the last action is still running or its effect is not in the belief yet
-        if status.phase == "unreachable" and st.command is not None:
+        if st.command is not None and (status.phase == "unreachable" or status.stopped_by_force == "approach"):
+            # the stroke never happened: on the same believed poses the same action would fail again
+            # (no IK solution, or the hand touches something on its way), so choose among the others
             st = replace(st, blocked=st.blocked | {str(st.command.action)})
         elif status.phase == "done":
             st = replace(st, blocked=frozenset())

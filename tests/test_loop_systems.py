@@ -153,6 +153,29 @@ def test_planner_alone_commands_the_best_action_on_the_belief():
     assert planner.GetOutputPort("report").Eval(ctx).actions == [str(cmd.action), str(cmd2.action)]
 
 
+def test_planner_does_not_repeat_an_action_the_force_trigger_stopped_on_approach():
+    w = world()
+    planner = AffordancePlanner(w, episodes=200, seed=1)
+    ctx = planner_context(planner, first_belief(w, PAPER))
+    sim = Simulator(planner, ctx)
+    sim.AdvanceTo(0.01)
+    first = planner.GetOutputPort("command").Eval(ctx)
+    # the hand touched something on its way: nothing moved, the belief comes back unchanged
+    planner.GetInputPort("belief").FixValue(ctx, replace(first_belief(w, PAPER), update_id=1, command_id=1))
+    planner.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus(1, "done", "approach"))
+    sim.AdvanceTo(0.1)
+    second = planner.GetOutputPort("command").Eval(ctx)
+    assert second.command_id == 2 and str(second.action) != str(first.action)
+    # a stroke that did happen (a force stop on the retreat) lifts the block
+    planner.GetInputPort("belief").FixValue(ctx, replace(first_belief(w, PAPER), update_id=2, command_id=2))
+    planner.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus(2, "done", "retreat"))
+    sim.AdvanceTo(0.2)
+    third = planner.GetOutputPort("command").Eval(ctx)
+    steps = planner.GetOutputPort("report").Eval(ctx).steps
+    assert third.command_id == 3
+    assert str(first.action) not in steps[1].q_table and str(first.action) in steps[2].q_table
+
+
 def test_planner_stops_on_goal_budget_and_no_applicable_action():
     w = world()
     near = [obs("o1", 10, 35), obs("o2", 12, 41)]  # already near each other
