@@ -878,21 +878,20 @@ class Compiler:
                     vals.append(str(a))
                 else:
                     raise DCError(f"{where}: argument {i + 1} of {pred.name}/{pred.arity} is unbound")
-            fn = pred.fn
+            call = pred
             if prepared:
-                key = self.fn(fn.prepare, [vals[j] for j in prepared], "prepared")
+                key = self.fn(pred.fn.prepare, [vals[j] for j in prepared], "prepared")
                 vals = [v for j, v in enumerate(vals) if j not in prepared] + [key]
-                fn = fn.test
+                call = bi.RegisteredPredicate(pred.name, pred.arity, pred.fn.test, pred.doc)
             regs = [(j, v.i) for j, v in enumerate(vals) if isinstance(v, Reg)]
             o = self.reg("bool")
             oi = o.i
 
-            def op(R, E, vals=vals, regs=regs, oi=oi, fn=fn):
+            def op(R, E, vals=vals, regs=regs, oi=oi, call=call):
                 args = list(vals)
                 for j, i in regs:
                     args[j] = R[i]
-                out = np.asarray(fn(*args), dtype=bool)
-                R[oi] = out if out.shape == (E.n,) else np.broadcast_to(out, (E.n,))
+                R[oi] = bi.call_registered(call, args, E.n)
             self.emit(op, [i for _j, i in regs], (oi,))
             nm = self.m_and(m, o)
             if nm is not False:
