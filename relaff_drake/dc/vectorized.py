@@ -2043,10 +2043,12 @@ class VectorEngine:
 
 # The cost of running a plan: a fixed cost per numpy op plus a cost per particle per op. Template
 # against per-action plans on 400-4,000 particles (paper-style and learned programs) put the break
-# even at 500-2,000 particles per op; the lower end keeps learned programs (whose templates hold
-# about the sum of their members' ops) on per-action plans, where templates measured 5-15% slower.
+# even at 500-2,000 particles per op when every op was one numpy call. Since small runs execute
+# batched plans (fewer, wider calls) and masked samplers draw only where they apply, 2,000 measured
+# best in paired planner runs: 5-10% faster than 500 with the paper-style model (six objects), the
+# same within noise with a learned program (benchmarks/bench_planner.py --learned).
 # RUN_OPS: the step's own work per run (gathering the action table, writing the state rows) in ops.
-RUN_PARTICLES = 500
+RUN_PARTICLES = 2000
 RUN_OPS = 20
 
 
