@@ -37,10 +37,12 @@ def _equal(a, b):
     return np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
 
 
-def _run_both(program, actions, n, queries=(), pattern=None, steps=3, seed=0, registry=None):
+def _run_both(program, actions, n, queries=(), pattern=None, steps=3, seed=0, registry=None, templates=True):
     """Prior, mixed steps (a random action per particle), queries and the applicability matrix on the
-    optimised and the plain engine with the same seed; asserts every array is identical."""
-    engines = [VectorEngine(program, actions, registry=registry, optimise=o) for o in (True, False)]
+    optimised and the plain engine with the same seed; asserts every array is identical. (Whether a
+    mixed step runs a template plan or its members' own depends on their sizes, which the
+    optimisations change; the tests that compare the two engines fix that choice.)"""
+    engines = [VectorEngine(program, actions, registry=registry, optimise=o, templates=templates) for o in (True, False)]
     outs = []
     for eng in engines:
         rng = np.random.default_rng(seed)
@@ -70,11 +72,20 @@ def _tap_program(seed, n=4):
     return p, acts
 
 
+@pytest.fixture
+def templates_always(monkeypatch):
+    """Mixed steps run every group of a template as its template plan, whatever the sizes."""
+    import relaff_drake.dc.vectorized as vec
+    monkeypatch.setattr(vec, "_run_cost", lambda plan, n: 1.0)
+
+
+@pytest.mark.parametrize("templates", [True, False])
 @pytest.mark.parametrize("n", [200, 6000])  # batched runs / runs on the compiled ops
 @pytest.mark.parametrize("seed", [1, 6])
-def test_tap_model_same_numbers_optimised_or_not(seed, n):
+def test_tap_model_same_numbers_optimised_or_not(seed, n, templates, templates_always):
     p, acts = _tap_program(seed)
-    opt, plain = _run_both(p, acts, n, queries=("left(o1, o2):t", "occluded(o2):t"), pattern="applicable(A):t")
+    opt, plain = _run_both(p, acts, n, queries=("left(o1, o2):t", "occluded(o2):t"), pattern="applicable(A):t",
+                           templates=templates)
     # the optimisations did something: the tap plans lost their secondary means (folded into the
     # samplers) and have batched versions
     k = acts.index("tap(o1,right,10)")
@@ -83,7 +94,7 @@ def test_tap_model_same_numbers_optimised_or_not(seed, n):
     assert pp.small is None
 
 
-def test_paper_planning_domain_same_q_table_optimised_or_not():
+def test_paper_planning_domain_same_q_table_optimised_or_not(templates_always):
     from planning.domain import build_domain
     from planning.goals import load_goal
     from planning.planner import plan
@@ -100,7 +111,7 @@ def test_paper_planning_domain_same_q_table_optimised_or_not():
 
 
 @pytest.mark.parametrize("seed", range(8))
-def test_random_ddc_programs_same_numbers_optimised_or_not(seed):
+def test_random_ddc_programs_same_numbers_optimised_or_not(seed, templates_always):
     text, query, _ev, actions = ddc_program(np.random.default_rng(1000 + seed))
     _run_both(Program.from_text(text), list(dict.fromkeys(actions)) + ["kick(p)", "kick(q)"], 300,
               queries=(query,))
@@ -122,6 +133,26 @@ def test_sampler_folds_only_parameters_no_one_else_reads():
         ops[name] = [len(e._plan_step(0, frozenset(), frozenset(range(len(e.state_names)))).ops) for e in engines]
     assert ops["private"][0] == ops["private"][1] - 2  # 2 * X and + 1 run inside the sampler
     assert ops["shared"][0] == ops["shared"][1]  # nothing folded: m:t+1 reads the mean
+
+
+UPDATE = """x:0 ~ gaussian(0, 1).
+d:t ~ gaussian(1, 1) := x:t ~= X, X > 0.5.
+x:t+1 ~ val(Y) := x:t ~= X, d:t ~= D, Y is X + D.
+x:t+1 ~ val(X) := x:t ~= X, \\+ d:t ~= _.
+"""
+# the displacement itself is also a state variable: the draw is needed outside the update
+UPDATE_SHARED = UPDATE + "last:t+1 ~ val(D) := d:t ~= D.\n"
+
+
+def test_a_masked_displacement_and_its_frame_rule_become_one_op():
+    ops = {}
+    for name, text in (("update", UPDATE), ("shared", UPDATE_SHARED)):
+        engines = _run_both(Program.from_text(text), ["go"], 500, queries=("x:t ~= X, X > 1",))
+        ops[name] = [len(e._plan_step(0, frozenset(), frozenset({0})).ops) for e in engines]
+    # X + D and where(X > 0.5, X + D, X) are the sampler's; both drop the unused \+ (X > 0.5)
+    # (the frame rule's two masks cover every particle)
+    assert ops["update"][0] == ops["update"][1] - 3
+    assert ops["shared"][0] == ops["shared"][1] - 1
 
 
 def test_batching_groups_only_independent_isomorphic_ops():

@@ -476,7 +476,7 @@ class Compiler:
         _collect_regs((writes, result, logw), keep)
         ops, meta = self.ops, self.meta
         if self.eng.optimise:
-            ops, meta = _fold_samplers(*_drop_dead(ops, meta, keep), keep)
+            ops, meta = _fold_updates(*_fold_samplers(*_drop_dead(ops, meta, keep), keep), keep)
         plan = Plan(ops, self.nreg, writes, result, logw, version, width=len(ops))
         plan.plan_frees([m[0] for m in meta])
         if self.eng.optimise:
@@ -1235,7 +1235,7 @@ class Compiler:
                 R[oi] = bi.sample_numeric(name, ps, E.rng, E.n)
             self.emit(op, [i for _j, i in pregs], (oi,), ordered=True)
         else:
-            spec = (name, pbase, pregs, mask.i, oi)
+            spec = (name, pbase, pregs, mask.i, oi, (), (), None)
             self.emit(_masked_sampler(*spec), [i for _j, i in pregs] + [mask.i], (oi,), ("sample",) + spec, True)
         return o, tuple(params), None
 
@@ -1301,37 +1301,95 @@ class Compiler:
         return (row, d, val)
 
 
-def _masked_sampler(name, pbase, pregs, mi, oi, cone=(), leaves=()):
+def _masked_sampler(name, pbase, pregs, mi, oi, cone=(), leaves=(), base=None):
     """The op drawing ``name``(params) only for the particles where mask register ``mi`` holds (values
-    elsewhere are unused). ``cone``: ops computing the parameters that only this sampler reads
+    elsewhere are unused: 0). ``cone``: ops computing the parameters that only this sampler reads
     (_fold_samplers); they run here on those particles alone (``leaves``: the registers they read),
-    or not at all where the clause applies to none, the common case of a secondary effect."""
+    or not at all where the clause applies to none, the common case of a secondary effect.
+    ``base``: a register B; the op then computes where(mask, B + draw, B), a coordinate moved by
+    its displacement where one is defined (_fold_updates)."""
     def op(R, E):
         m = _full(R[mi], E.n)
-        out = np.zeros(E.n)
-        idx = np.flatnonzero(m) if m.any() else ()  # usually nowhere (a secondary effect)
-        if len(idx):
-            full = len(idx) == E.n
-            S = R
-            if cone:
-                S = list(R)
-                if not full:
-                    for i in leaves:
-                        S[i] = _full(R[i], E.n)[idx]
-                for c in cone:
-                    c(S, E)
-            ps = list(pbase)
-            for j, i in pregs:
-                ps[j] = S[i]
+        if not m.any():  # usually (a secondary effect)
+            R[oi] = np.zeros(E.n) if base is None else R[base]
+            return
+        idx = np.flatnonzero(m)
+        full = len(idx) == E.n
+        S = R
+        if cone:
+            S = list(R)
+            if not full:
+                for i in leaves:
+                    S[i] = _full(R[i], E.n)[idx]
+            for c in cone:
+                c(S, E)
+        ps = list(pbase)
+        for j, i in pregs:
+            ps[j] = S[i]
+        if full:
+            draw = bi.sample_numeric(name, ps, E.rng, E.n)
+        elif not cone:
+            ps = [p[idx] if isinstance(p, np.ndarray) and p.ndim else p for p in ps]
+        if not full:
+            draw = bi.sample_numeric(name, ps, E.rng, idx.size)
+        if base is None:
             if full:
-                out = bi.sample_numeric(name, ps, E.rng, E.n)
-            elif cone:
-                out[idx] = bi.sample_numeric(name, ps, E.rng, idx.size)
+                R[oi] = draw
             else:
-                out[idx] = bi.sample_numeric(name, [p[idx] if isinstance(p, np.ndarray) and p.ndim else p for p in ps],
-                                             E.rng, idx.size)
-        R[oi] = out
+                R[oi] = out = np.zeros(E.n)
+                out[idx] = draw
+            return
+        b = _full(R[base], E.n)
+        if full:
+            R[oi] = b + draw
+        else:
+            R[oi] = out = b.copy()
+            out[idx] = b[idx] + draw
     return op
+
+
+def _fold_updates(ops, meta, keep):
+    """A masked sampler whose draw D only ``B + D`` reads, which only ``where(mask, B + D, B)`` reads
+    (the same mask: a state moved by a displacement where one is defined, else unchanged, as
+    DDC frame rules write it) becomes one op (_masked_sampler's base): where the clause applies
+    to no particle it costs nothing. B must exist before the sampler runs, whose place in the
+    random stream is kept. Returns (ops, meta)."""
+    readers: dict = {}
+    for k, m in enumerate(meta):
+        for r in m[0]:
+            readers.setdefault(r, []).append(k)
+    prod = {r: k for k, m in enumerate(meta) for r in m[1]}
+    out_ops, out_meta, gone = list(ops), list(meta), set()
+    for k, m in enumerate(meta):
+        d = m[2]
+        if d is None or d[0] != "sample" or d[-1] is not None:
+            continue
+        _s, name, pbase, pregs, mi, oi, cone, leaves, _base = d
+        add = readers.get(oi, [])
+        if oi in keep or len(add) != 1 or not _is_fn(meta[add[0]], np.add, 2):
+            continue
+        args = [a[1] for a in meta[add[0]][2][2] if a[0] == "r"]
+        if len(args) != 2 or oi not in args:
+            continue
+        b = args[1] if args[0] == oi else args[0]
+        s_ = meta[add[0]][1][0]
+        w = readers.get(s_, [])
+        if b == oi or s_ in keep or len(w) != 1 or not _is_fn(meta[w[0]], np.where, 3):
+            continue
+        if meta[w[0]][2][2] != (("r", mi), ("r", s_), ("r", b)) or prod.get(b, -1) >= k:
+            continue
+        wo = meta[w[0]][1][0]
+        spec = (name, pbase, pregs, mi, wo, cone, leaves, b)
+        out_ops[k] = _masked_sampler(*spec)
+        out_meta[k] = (m[0] + (b,), (wo,), ("sample",) + spec, True)
+        gone.update((add[0], w[0]))
+    if not gone:
+        return ops, meta
+    return [o for j, o in enumerate(out_ops) if j not in gone], [x for j, x in enumerate(out_meta) if j not in gone]
+
+
+def _is_fn(m, f, arity) -> bool:
+    return m[2] is not None and m[2][0] == "fn" and m[2][1] is f and len(m[2][2]) == arity
 
 
 def _drop_dead(ops, meta, keep):
@@ -1367,7 +1425,7 @@ def _fold_samplers(ops, meta, keep):
         d = m[2]
         if d is None or d[0] != "sample":
             continue
-        _s, name, pbase, pregs, mi, oi = d
+        _s, name, pbase, pregs, mi, oi, _c, _l, base = d
         up, stack = set(), [prod[i] for _j, i in pregs if i in prod]
         while stack:  # the elementwise ops upstream of the parameters
             q = stack.pop()
@@ -1385,9 +1443,9 @@ def _fold_samplers(ops, meta, keep):
             continue
         made = {meta[q][1][0] for q in cone}
         leaves = {i for q in cone for i in meta[q][0] if i not in made} | {i for _j, i in pregs if i not in made}
-        order = sorted(cone)
-        out_ops[k] = _masked_sampler(name, pbase, pregs, mi, oi, tuple(ops[q] for q in order), tuple(sorted(leaves)))
-        out_meta[k] = (tuple(sorted(leaves | {mi})), (oi,), None, True)
+        spec = (name, pbase, pregs, mi, oi, tuple(ops[q] for q in sorted(cone)), tuple(sorted(leaves)), base)
+        out_ops[k] = _masked_sampler(*spec)
+        out_meta[k] = (tuple(sorted(leaves | {mi})), (oi,), ("sample",) + spec, True)
         moved |= cone
     if not moved:
         return ops, meta
