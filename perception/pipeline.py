@@ -36,8 +36,32 @@ GOOD_COST_PX = 0.6          # outline cost (BoxFit.cost_px) of a box that explai
 WRONG_BASIN_COST_PX = 1.5   # ... above which the fit is lost (a wrong yaw basin: 2 px and more);
                             # a sibling of the right shape, a centimetre off, scores 0.4-0.9 px
 SIBLING_ITERATIONS = 3      # LM steps for the second model of a shape, from the first one's pose
+# No box resting on the table explains a poor fit's outline: in the physics loop such a box leans
+# on a neighbour or is half hidden by the hand, and its fitted centre was 2.6-3.2 cm off while the
+# fit's covariance, the two eyes' separate fits (within 0.5 cm of each other) and refits without
+# the worst-fitting outline points (within 0.3 cm) all looked sure: the error is the model's, shared
+# by every point. A box tilted by t about a base edge moves its centre by h/2 sin(t) over the
+# table, so half the fitted height is what such a detection can promise.
+POOR_FIT_SIGMA_OF_HEIGHT = 0.5
+AMBIGUOUS_COST_PX = 0.1     # rival fits this close in cost explain the outline as well as the best
 MIN_SIGMA_CM = 0.25         # the fit's own covariance ignores model and pixel-grid errors
 MAX_SIGMA_CM = 50.0         # "anywhere on the table": a degenerate fit says no more than that
+
+
+# The faces a box can rest on, as which of its (x, y, z) sizes stand vertical: upright (z), on
+# its side (x up: the prisms' usual fall, 4 cm thick) and on its end (y up). Yaw is fitted, so a
+# footprint and the same footprint turned by 90 degrees are one face.
+RESTING_FACES = ((0, 1, 2), (2, 1, 0), (0, 2, 1))
+
+
+def resting_dims(size_cm, face: int) -> tuple[float, float, float]:
+    """The (footprint x, footprint y, height) of a box of ``size_cm`` resting on face ``face``."""
+    return tuple(float(size_cm[i]) for i in RESTING_FACES[face])
+
+
+def is_upright(model_name: str, fit: BoxFit) -> bool:
+    """Whether ``fit`` poses the model standing on its base (False: lying on a side)."""
+    return tuple(fit.dims_cm) == resting_dims(CATALOGUE[model_name].size_cm, 0)
 
 
 def expected_size_cm(model_name: str) -> float:
@@ -238,6 +262,10 @@ class StereoPerceiver:
                 flags.append(obs.FLAG_MERGED)
         if fit.rms_px > POOR_FIT_PX:
             flags.append(obs.FLAG_POOR_FIT)
+        elif fit.cost_px > WRONG_BASIN_COST_PX:
+            # Most of the outline fits, a part lies far off: something that is none of the known
+            # objects covers it (the robot's hand, seen in the physics loop).
+            flags.append(obs.FLAG_OCCLUDED)
         flags = tuple(dict.fromkeys(flags))
 
         sigma = float(np.sqrt(np.max(np.linalg.eigvalsh(fit.cov_xy_cm2))))
@@ -246,7 +274,15 @@ class StereoPerceiver:
                              (obs.FLAG_MERGED, 10.0), (obs.FLAG_POOR_FIT, 3.0)):
             if flag in flags:
                 sigma = min(sigma * factor, MAX_SIGMA_CM)
-        dims = CATALOGUE[model_name].size_cm
+        # Another box (model, resting face or yaw basin) that explains the outline as well but sits
+        # elsewhere: the outline cannot tell them apart (a hidden part could belong to either).
+        rivals = [np.hypot(f.x - fit.x, f.y - fit.y) for _, f in result.candidates.get(oid, [])
+                  if f.cost_px <= fit.cost_px + AMBIGUOUS_COST_PX]
+        sigma = min(max([sigma] + rivals), MAX_SIGMA_CM)
+        if obs.FLAG_POOR_FIT in flags:
+            upright_height = CATALOGUE[model_name].size_cm[2]
+            sigma = min(max(sigma, POOR_FIT_SIGMA_OF_HEIGHT * upright_height), MAX_SIGMA_CM)
+        dims = fit.dims_cm  # the footprint as it rests (a box knocked over lies on a side)
         return obs.ObservedObject(
             oid, CATALOGUE[model_name].shape, fit.x, fit.y, fit.yaw_deg, size,
             landmarks(fit.x, fit.y, fit.yaw_deg, dims[0], dims[1]), flags, sigma, model_name)
@@ -259,12 +295,12 @@ class StereoPerceiver:
         starts at the sibling's pose and needs a few steps; otherwise it starts at
         ``start_xy(height_cm)`` (the triangulated centroid taken down its ray to the box's
         mid-height) with yaw 0 (the fit converges for |yaw| up to ~45 degrees) and, if that fit is
-        lost, again from a quarter turn.
+        lost, again from a quarter turn. When no upright box explains the outline either, every
+        model is fitted lying on each of its sides (RESTING_FACES); the fit's dims say which.
         """
         discarded = []  # fits from a second start that lost (kept to count the work)
 
-        def fit_model(name, sibling):
-            dims = CATALOGUE[name].size_cm
+        def fit_model(name, sibling, dims):
             if sibling is not None:
                 return fit_box(evidence, dims, (sibling.x, sibling.y, sibling.yaw_deg),
                                iterations=SIBLING_ITERATIONS)
@@ -278,13 +314,14 @@ class StereoPerceiver:
                     discarded.append((name, g))
             return f
 
-        def fits_of(shapes):
+        def fits_of(shapes, face=0):
             out = []
             for name, m in CATALOGUE.items():
                 if m.shape not in shapes:
                     continue
+                dims = resting_dims(m.size_cm, face)
                 near = [f for n, f in out if CATALOGUE[n].shape == m.shape and f.cost_px <= WRONG_BASIN_COST_PX]
-                f = fit_model(name, near[0] if near else None)
+                f = fit_model(name, near[0] if near else None, dims)
                 if f is not None:
                     out.append((name, f))
             return out
@@ -292,6 +329,11 @@ class StereoPerceiver:
         fits = fits_of({shape_seen}) if shape_seen else []
         if not fits or min(f.cost_px for _, f in fits) > GOOD_COST_PX:
             fits += fits_of(set(SHAPES) - {shape_seen})
+        # A box a push knocked over lies on a side: no upright box explains its outline, and the
+        # best upright one sits centimetres off (mostly in depth). Try every model on its sides.
+        if not fits or min(f.cost_px for _, f in fits) > GOOD_COST_PX:
+            for face in range(1, len(RESTING_FACES)):
+                fits += fits_of(set(SHAPES), face)
         tried.extend(fits + discarded)
         if not fits:
             return None
