@@ -4,6 +4,7 @@ applicable first actions, and its success in the model world on the four goals.
     .venv/bin/python benchmarks/bench_planner.py                 # timing table + model-world sweep
     .venv/bin/python benchmarks/bench_planner.py --no-sweep --objects 2 3 6
     .venv/bin/python benchmarks/bench_planner.py --no-timing --configs 10
+    .venv/bin/python benchmarks/bench_planner.py --no-timing --no-sweep --ablation   # optimise off vs on
 
 Timing: first, scenes with the anchors' numbers of applicable first actions (8, 12, 16 for 2, 3, 6
 objects: the original DC system took 4.3 s, 9.5 s, 21 s there; the goal is 10, 15, 30 ms); then
@@ -226,6 +227,31 @@ def timing(args) -> None:
     print(f"load average {os.getloadavg()[0]:.1f} at the end")
 
 
+def ablation(args) -> None:
+    """The engine's plan optimisations on and off (VectorEngine.optimise: folded samplers and
+    updates, batched small runs), the same scenes and seeds, timed alternately in one process."""
+    print("\n| scene | first actions | optimise off: CPU best / median ms | on | on / off (best, median) |")
+    print("|---|---|---|---|---|")
+    for n, k in ((2, 8), (3, 12), (6, 16)):
+        scene = anchor_scene(n, k)
+        domains = []
+        for optimise in (False, True):
+            d = build_domain(scene, load_goal(args.goal), MODEL)
+            d.engine.optimise = optimise
+            d.engine._plans.clear()  # recompile under this setting
+            plan(d, episodes=args.episodes, horizon=args.horizon, rng=0)
+            domains.append(d)
+        cpu = [[], []]
+        for r in range(args.repeats):
+            for d, acc in zip(domains, cpu):
+                c0 = time.process_time()
+                plan(d, episodes=args.episodes, horizon=args.horizon, rng=r + 1)
+                acc.append(1e3 * (time.process_time() - c0))
+        (b0, m0), (b1, m1) = ((min(c), float(np.median(c))) for c in cpu)
+        print(f"| {n} (anchor) | {k} | {b0:.1f} / {m0:.1f} | {b1:.1f} / {m1:.1f} | {b1 / b0:.2f}, {m1 / m0:.2f} |",
+              flush=True)
+
+
 def learned_program(out: Path) -> Path:
     """A program in the learned format (relaff learn's writer) from synthetic exploration rows of a
     known model: tap 10|20 and push 15|25 of the right arm on four shape pairs, the left arm mirrored."""
@@ -308,6 +334,8 @@ def main() -> None:
     ap.add_argument("--profile", action="store_true", help="where a six-object planning step spends its time")
     ap.add_argument("--learned", action="store_true",
                     help="also time the anchors with a program in the learned format (synthetic data)")
+    ap.add_argument("--ablation", action="store_true",
+                    help="also time the anchors with the engine's plan optimisations off and on")
     ap.add_argument("--no-timing", action="store_true")
     ap.add_argument("--no-sweep", action="store_true")
     args = ap.parse_args()
@@ -315,6 +343,8 @@ def main() -> None:
         timing(args)
     if args.profile:
         profile(args)
+    if args.ablation:
+        ablation(args)
     if args.learned:
         learned(args)
     if not args.no_sweep:
