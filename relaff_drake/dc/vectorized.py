@@ -10,6 +10,13 @@ samplers, and a ground random variable is computed once per plan, when first nee
 a list of small closures (a *plan*) cached per context: the prior, one DDC step per action term,
 one query. Running a plan costs only numpy calls.
 
+A compiled op list is then tightened without changing a number it computes (same random stream;
+VectorEngine(optimise=False) runs it as compiled): pure ops nothing reads are dropped, a masked
+sampler computes its parameters only where it draws (_fold_samplers) and a masked displacement with
+its frame rule is one op (_fold_updates), and small runs execute a version in which isomorphic ops of
+different groundings (distX(M, S) for every S, occlusion for every pair) are one call on stacked
+rows (_batch_ops).
+
 What it refuses (VectorizeError, with the reason): recursion through predicates whose truth depends
 on random values, findall over such goals, multivariate gaussians, clause heads whose arguments take
 continuous random values. The reference engine runs those.
@@ -131,10 +138,11 @@ class Plan:
         return self.small if n <= self.small_n else self
 
     def run(self, env: Env) -> list:
-        p = self.for_n(env.n)
-        return p.execute(env) if p is self else p.run(env)
+        """The registers after running the plan on ``env``'s particles."""
+        return self.for_n(env.n).execute(env)
 
     def execute(self, env: Env) -> list:
+        """Run this op list as it is (``run`` picks the op list)."""
         R = [None] * self.nreg
         with np.errstate(all="ignore"):
             # freeing costs a Python loop per op: only worth it when the registers outgrow the cache
