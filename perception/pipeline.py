@@ -331,9 +331,10 @@ class StereoPerceiver:
             fits += fits_of(set(SHAPES) - {shape_seen})
         # A box a push knocked over lies on a side: no upright box explains its outline, and the
         # best upright one sits centimetres off (mostly in depth). Try every model on its sides.
-        if not fits or min(f.cost_px for _, f in fits) > GOOD_COST_PX:
-            for face in range(1, len(RESTING_FACES)):
-                fits += fits_of(set(SHAPES), face)
+        for face in range(1, len(RESTING_FACES)):
+            if fits and min(f.cost_px for _, f in fits) <= GOOD_COST_PX:
+                break
+            fits += fits_of(set(SHAPES), face)
         tried.extend(fits + discarded)
         if not fits:
             return None
