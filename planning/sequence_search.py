@@ -57,8 +57,8 @@ class SearchResult:
     Attributes:
         sequence: the best sequence found (texts), or () when the goal already holds, or None when no
             sequence of at most ``depth`` actions reaches ``threshold``.
-        p_goal: its estimated probability of reaching the goal (best over the last level searched
-            when ``sequence`` is None).
+        p_goal: its probability of reaching the goal, re-estimated on fresh samples (when
+            ``sequence`` is None: the best estimate met on the way, re-estimated or not).
         goal_holds: the goal holds in the start state.
         sequences: how many sequences were followed, over all levels.
         exhaustive: every applicable sequence up to the last level searched was followed.
@@ -123,15 +123,21 @@ def _levels(domain: Domain, ps0: ParticleSet, depth: int, samples: int, max_sequ
 
 def shortest_plan(domain: Domain, start=None, *, depth: int = 4, samples: int = DEFAULT_SAMPLES,
                   threshold: float = DEFAULT_THRESHOLD, max_sequences: int = DEFAULT_MAX_SEQUENCES,
+                  confirm: int = RERANK_SEQUENCES, confirm_samples: int = RERANK_SAMPLES,
                   rng: np.random.Generator | int = 0) -> SearchResult:
     """The shortest action sequence that reaches the domain's goal with probability >= threshold.
+
+    A sequence passes on its re-estimate: of the many sequences of a level, some reach the threshold
+    on ``samples`` draws by luck, so up to ``confirm`` of those that do are followed again on
+    ``confirm_samples`` fresh particles, and the level is accepted only if one still does.
 
     Args:
         domain: the assembled program and engine (planning.domain.build_domain).
         start: a belief (ParticleSet), or None for the scene's start coordinates.
         depth: the longest sequence considered (the action budget).
         samples: particles per sequence.
-        threshold: the probability a sequence must reach.
+        threshold: the probability a sequence must reach (on its re-estimate).
+        confirm, confirm_samples: how many candidates of a level are re-estimated, on how many particles.
         max_sequences: the most sequences followed at one level (a random subset beyond it).
         rng: a Generator or a seed.
     Returns:
@@ -149,10 +155,19 @@ def shortest_plan(domain: Domain, start=None, *, depth: int = 4, samples: int = 
     for prefixes, t_reach, exhaustive in _levels(domain, ps0, depth, samples, max_sequences, rng):
         followed += prefixes.shape[0]
         p = (t_reach <= depth).mean(axis=1)
-        i = int(np.argmax(p))
-        best_p = float(p[i])
-        if best_p >= threshold:
-            return SearchResult(tuple(domain.actions[c] for c in prefixes[i]), best_p, False, followed, exhaustive)
+        passing = np.argsort(-p, kind="stable")[:confirm]
+        passing = passing[p[passing] >= threshold]
+        if passing.size == 0:
+            best_p = max(best_p, float(p.max()))
+            continue
+        sequences = [tuple(int(c) for c in prefixes[i]) for i in passing]
+        _rets, reached = _reestimate(domain, ps0, sequences, depth, confirm_samples, rng)
+        again = np.array([r.mean() for r in reached])
+        i = int(np.argmax(again))
+        best_p = max(best_p, float(again[i]))
+        if again[i] >= threshold:
+            return SearchResult(tuple(domain.actions[c] for c in sequences[i]), float(again[i]), False,
+                                followed, exhaustive)
     return SearchResult(None, best_p, False, followed, exhaustive)
 
 

@@ -58,6 +58,14 @@ def test_the_threshold_decides_whether_a_coin_flip_is_a_plan(tmp_path, monkeypat
     assert sure.length == 2 and sure.p_goal >= 0.9
 
 
+def test_a_sequence_that_passed_by_luck_is_caught_by_its_re_estimate(tmp_path, monkeypatch):
+    # on one sample, the coin reaches the goal half of the time; its re-estimate (p = .5) fails 0.9
+    d = coin_domain(tmp_path, monkeypatch)
+    for seed in range(6):
+        r = shortest_plan(d, depth=2, samples=1, threshold=0.9, rng=seed)
+        assert r.sequence == ("tap(o1,right,10)", "tap(o1,right,10)") and r.p_goal == 1.0
+
+
 def test_open_loop_q_is_the_best_continuations_return(tmp_path):
     # Q = -E[min(T, d + 1)]: the push that strands the object never reaches the goal: -(d + 1)
     d = make_domain(tmp_path, X_ABOVE_15)
