@@ -9,7 +9,10 @@ the shape). Every case is run twice in one go, with the motor skills of git revi
 with ``git archive`` into a temporary folder, so the working tree is not touched) and with those of
 the working tree, each in its own process. Per case it records the force stop, the first hand
 contact (which body the paddle touched, in which phase), the target's true displacement and how far
-the most disturbed neighbour moved. Then the paper's unit actions on one small prism at (0, 40) cm.
+the most disturbed neighbour moved. Also the first in-action-space pushes of the exploration
+(data/exploration1200.csv, the true poses), the displacement difference between the two runs where
+both made the stroke (what the learned model describes), and the paper's unit actions on one small
+prism alone.
 
 Prints a markdown table; --json FILE also writes every case.
 """
@@ -18,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -34,6 +38,27 @@ UNIT_ACTIONS = [("tap(o1,right,10)", 0.0, 40.0), ("tap(o1,right,20)", 0.0, 40.0)
 
 
 # ---- choosing the cases (no Drake) --------------------------------------------------------------------
+def select_exploration(csv_path: Path, pushes: int) -> list[dict]:
+    """The first in-action-space pushes of an exploration run (two objects, true poses; the
+    exploration acted on the truth), in file order."""
+    import csv
+
+    out = []
+    with open(csv_path, newline="") as f:
+        for row in csv.DictReader(f):
+            if len(out) >= pushes:
+                break
+            if row["action"] != "push" or row["in_action_space"] != "1":
+                continue
+            scene = {"frame": "table", "objects": [
+                {"id": row[f"{r}_id"], "model": row[f"{r}_model"], "x": float(row[f"{r}_x"]),
+                 "y": float(row[f"{r}_y"])} for r in ("main", "sec")]}
+            out.append({"name": f"exploration row {row['episode']}", "kind": "exploration push",
+                        "action": f"push({row['main_id']},{row['arm']},{row['param']})", "scene": scene,
+                        "belief_xy": None, "eval_force_stop": "force stop on approach" in row["exec_note"]})
+    return out
+
+
 def select_cases(episodes: Path, scenes: Path, pushes: int, taps: int) -> list[dict]:
     """Step-0 push and tap decisions of the evaluation, in file order, the executed ones only.
 
@@ -193,6 +218,8 @@ def main() -> int:
     ap.add_argument("--scenes", default=str(ROOT / "eval/paper.json"))
     ap.add_argument("--pushes", type=int, default=30)
     ap.add_argument("--taps", type=int, default=20)
+    ap.add_argument("--exploration", default=str(ROOT / "data/exploration1200.csv"))
+    ap.add_argument("--exploration-pushes", type=int, default=30)
     ap.add_argument("--json", default=None, help="write every case's result here")
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -200,6 +227,8 @@ def main() -> int:
         worker(args.worker)
         return 0
     cases = select_cases(Path(args.episodes), Path(args.scenes), args.pushes, args.taps)
+    if args.exploration_pushes:
+        cases += select_exploration(Path(args.exploration), args.exploration_pushes)
     variants = {}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -213,12 +242,14 @@ def main() -> int:
     print(f"{sum(c['kind'] == 'push' for c in cases)} pushes and {sum(c['kind'] == 'tap' for c in cases)} taps: "
           f"step 0 of {args.episodes}; the evaluation itself force-stopped "
           f"{sum(bool(c['eval_force_stop']) for c in cases if c['kind'] == 'push')} of the pushes, "
-          f"{sum(bool(c['eval_force_stop']) for c in cases if c['kind'] == 'tap')} of the taps\n")
+          f"{sum(bool(c['eval_force_stop']) for c in cases if c['kind'] == 'tap')} of the taps; "
+          f"{sum(c['kind'] == 'exploration push' for c in cases)} exploration pushes ({args.exploration}; "
+          f"{sum(bool(c['eval_force_stop']) for c in cases if c['kind'] == 'exploration push')} force-stopped there)\n")
     print("| code | kind | n | force stop on approach | on retreat | median displacement cm | moved < 1 cm "
           "| a neighbour moved > 1 cm | first hand contact before the stroke | median sim s | median wall s |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for name, results in variants.items():
-        for kind in ("push", "tap"):
+        for kind in ("push", "tap", "exploration push"):
             s = summarize(cases, results, kind)
             if not s:
                 continue
@@ -226,6 +257,22 @@ def main() -> int:
             print(f"| {name} | {kind} | {s['n']} | {s['approach_stop']} ({100 * s['approach_stop'] / s['n']:.0f}%) "
                   f"| {s['retreat_stop']} | {s['median_moved']:.1f} | {s['under_1cm']} | {s['neighbours_moved']} "
                   f"| {early} | {s['sim_s']:.2f} | {s['wall_s']:.2f} |")
+    if len(variants) == 2:
+        print("\nSame cases, both runs made the stroke (no force stop): how much the pushed object's "
+              "displacement differs between them (cm)")
+        print("| kind | cases | median difference | 90th percentile | differ by > 2 cm |")
+        print("|---|---|---|---|---|")
+        (_, before), (_, after) = variants.items()
+        for kind in ("push", "tap", "exploration push"):
+            diffs = [math.hypot(a["displ"][0] - b["displ"][0], a["displ"][1] - b["displ"][1])
+                     for c, b, a in zip(cases, before, after)
+                     if c["kind"] == kind and "displ" in a and "displ" in b
+                     and not a["force_stop"] and not b["force_stop"]]
+            if diffs:
+                diffs.sort()
+                p90 = diffs[min(len(diffs) - 1, int(round(0.9 * (len(diffs) - 1))))]
+                print(f"| {kind} | {len(diffs)} | {statistics.median(diffs):.2f} | {p90:.2f} "
+                      f"| {sum(d > 2.0 for d in diffs)} |")
     print("\nUnit actions on one sprism_a alone: (displX, displY) cm")
     print("| action | " + " | ".join(variants) + " |")
     print("|---|" + "---|" * len(variants))
