@@ -125,7 +125,7 @@ def test_result_folder_and_results_page(tmp_path):
     write_results_doc([physics, model, faulty], out, argv=["relaff", "report", "physics", "model", "noisy"])
     page = out.read_text()
     assert "    relaff report physics model noisy" in page
-    assert "## `physics`: physics world, stereo perception, faults: none" in page
+    assert "## `physics`: physics world, stereo perception, flat Monte-Carlo planner (Algorithm 1), faults: none" in page
     assert "| Perfect world | 100.00 (0.00) |" in page and "Perfect world row from `model`" in page
     assert "**Incomplete run**: 60 of 120 episodes finished." in page
     assert "Test CPU, 2 cores, Linux-test" in page
@@ -135,6 +135,21 @@ def test_result_folder_and_results_page(tmp_path):
     for name in ("physics_figure13.png", "model_figure13.png", "noisy_figure13.png", "faults.png"):
         assert (tmp_path / "docs" / "results_figures" / name).stat().st_size > 10000
         assert f"(results_figures/{name})" in page
+
+
+def test_the_perfect_world_row_comes_from_the_model_world_run_of_the_same_planner(tmp_path):
+    records = paper_like_records()
+    fill_dir(tmp_path / "physics", records, {"world": "physics", "perception": "stereo", "faults": {},
+                                            "planner": "search"})
+    fill_dir(tmp_path / "model_flat", [dict(r, success=False) for r in records],
+             {"world": "model", "perception": "truth", "faults": {}, "planner": "flat"})
+    fill_dir(tmp_path / "model", [dict(r, success=True) for r in records],
+             {"world": "model", "perception": "truth", "faults": {}, "planner": "search"})
+    out = tmp_path / "results.md"
+    write_results_doc([tmp_path / "physics", tmp_path / "model_flat", tmp_path / "model"], out)
+    page = out.read_text()
+    assert "## `physics`: physics world, stereo perception, search planner, faults: none" in page
+    assert "Perfect world row from `model`." in page and "| Perfect world | 100.00 (0.00) |" in page
 
 
 def test_report_refuses_a_folder_that_is_not_a_result_folder(tmp_path):

@@ -19,13 +19,18 @@ from relaff_drake.evaluation.tables import cells_table, objects_label, table8
 def _label(d: ResultDir) -> str:
     c = d.config
     faults = Faults.from_dict(c.get("faults", {}))
-    return f"{d.world} world, {c.get('perception', '?')} perception, faults: {faults}"
+    planner = {"flat": "flat Monte-Carlo planner (Algorithm 1)", "search": "search planner"}.get(
+        c.get("planner", "flat"), c.get("planner"))  # runs from before --planner used Algorithm 1
+    return f"{d.world} world, {c.get('perception', '?')} perception, {planner}, faults: {faults}"
 
 
 def _perfect_world_for(d: ResultDir, models: list[ResultDir]) -> ResultDir | None:
-    """The model-world run on the same scene list (else the first model-world run)."""
+    """The model-world run on the same scene list with the same planner, else on the same list, else
+    the first model-world run."""
     same = [m for m in models if m.run.get("scenes_sha256") == d.run.get("scenes_sha256")]
-    return (same or models or [None])[0]
+    planner = d.config.get("planner", "flat")
+    same_planner = [m for m in same if m.config.get("planner", "flat") == planner]
+    return (same_planner or same or models or [None])[0]
 
 
 def _pct(v) -> str:
