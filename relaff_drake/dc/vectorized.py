@@ -1938,8 +1938,8 @@ class VectorEngine:
         all four against ~110 each; of a learned program, whose clauses name each arm and distance,
         about the sum of its members' ops on all their particles: then not). Steps with evidence
         keep one plan per action."""
-        sizes = np.bincount(acts, minlength=len(self.actions))
-        present = np.flatnonzero(sizes).tolist()
+        sizes = np.bincount(acts, minlength=len(self.actions)).tolist()  # Python ints: no numpy per action
+        present = [a for a, c in enumerate(sizes) if c]
         of, specs = self._templates() if self.templates and not evk else ({}, [])
         members: dict = {}
         for a in present:
@@ -1954,8 +1954,8 @@ class VectorEngine:
             if len(group) > 1:
                 own = [self._plan_step(b, evk, full) for b in group]
                 tplan = self._plan_template(of[a], evk, full)
-                n = int(sizes[group].sum())
-                if tplan is not None and _run_cost(tplan, n) < sum(_run_cost(pl, int(sizes[b])) for pl, b in zip(own, group)):
+                n = sum(sizes[b] for b in group)
+                if tplan is not None and _run_cost(tplan, n) < sum(_run_cost(pl, sizes[b]) for pl, b in zip(own, group)):
                     unit[group] = len(plans)
                     plans.append((tplan, specs[of[a]][1]))
                 else:
