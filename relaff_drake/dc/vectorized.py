@@ -224,9 +224,11 @@ BATCH_ELEMS = 32768
 # A run drops dead registers when particles x registers exceed this (x 8 bytes: ~1 MB, the L2 cache).
 FREE_ABOVE = 131_072
 
-# Plans run on blocks of at most this many particles: (CHUNK,) float arrays (64 KB) stay in cache and
-# on the allocator's heap; larger temporaries would be fresh pages, page-faulted on every operation.
-CHUNK = 8192
+# Plans run on blocks of at most this many particles. Registers of 16,384 floats (128 KB) still come
+# from the allocator's reused memory (page faults per planning step unchanged at 8,192 vs 16,384),
+# and the planner's 16,000-particle queries (16 first actions) are one run instead of two: paired
+# planner runs 0.88-0.90x the time at 6-20 objects (paper-style model), no slower with a learned one.
+CHUNK = 16384
 
 
 def _chunks(lo: int, hi: int):
