@@ -137,6 +137,8 @@ def measure(cases: list[dict]) -> list[dict]:
         t0 = time.process_time()
         result = perceiver.perceive(left, right)
         cpu_ms = (time.process_time() - t0) * 1e3
+        # The box fits' batched residual evaluations: the fitting work, free of the machine's load.
+        evaluations = sum(f.evaluations for fits in result.candidates.values() for _, f in fits)
         frame_tilted = any(v["tilt"] > TILTED_DEG for v in truth.values())
         for o in result.objects:
             tr = truth[o.id]
@@ -144,7 +146,8 @@ def measure(cases: list[dict]) -> list[dict]:
                          "category": category(tr["tilt"]), "frame_tilted": frame_tilted,
                          "tilt": tr["tilt"], "model_true": tr["model"], "model_seen": o.model,
                          "x_true": tr["x"], "y_true": tr["y"], "x_seen": o.x, "y_seen": o.y,
-                         "sigma": o.sigma_cm, "flags": list(o.flags), "frame_cpu_ms": cpu_ms})
+                         "sigma": o.sigma_cm, "flags": list(o.flags), "frame_cpu_ms": cpu_ms,
+                         "frame_evaluations": evaluations})
     return rows
 
 
@@ -187,12 +190,15 @@ def print_table(title: str, summary: list[dict], rows: list[dict]) -> None:
         print(f"| {s['category']} | {s['n']} | {num(s['median_cm'])} | {num(s['p90_cm'])} | {num(s['max_cm'])} | "
               f"{pct(s['within_2cm'])} | {pct(s['over_2sigma'])} | {pct(s['over_2sigma_and_2cm'])} | "
               f"{num(s['median_sigma'])} | {pct(s['poor_fit'])} | {pct(s['model_right'])} |")
-    frames = {(r["episode"], r["frame"]): (r["frame_cpu_ms"], r["frame_tilted"]) for r in rows}
-    tilted = [ms for ms, t in frames.values() if t]
-    plain = [ms for ms, t in frames.values() if not t]
-    print(f"perception CPU ms per frame pair: mean {np.mean([ms for ms, _ in frames.values()]):.1f} over {len(frames)} frames; "
-          f"frames with a tilted object {np.mean(tilted) if tilted else float('nan'):.1f} ({len(tilted)}), "
-          f"others {np.mean(plain) if plain else float('nan'):.1f} ({len(plain)})")
+    frames = {(r["episode"], r["frame"]): r for r in rows}
+    for what, key in (("CPU ms", "frame_cpu_ms"), ("box-fit evaluations", "frame_evaluations")):
+        tilted = [r[key] for r in frames.values() if r["frame_tilted"]]
+        plain = [r[key] for r in frames.values() if not r["frame_tilted"]]
+        def stats(v):
+            return f"mean {np.mean(v):.1f}, median {np.median(v):.1f} ({len(v)})" if v else "-"
+
+        print(f"perception {what} per frame pair: all {stats([r[key] for r in frames.values()])}; "
+              f"frames with a tilted object {stats(tilted)}; others {stats(plain)}")
 
 
 def main(argv=None) -> int:

@@ -330,11 +330,14 @@ class StereoPerceiver:
         if not fits or min(f.cost_px for _, f in fits) > GOOD_COST_PX:
             fits += fits_of(set(SHAPES) - {shape_seen})
         # A box a push knocked over lies on a side: no upright box explains its outline, and the
-        # best upright one sits centimetres off (mostly in depth). Try every model on its sides.
+        # best upright one sits centimetres off (mostly in depth). Try the models on their sides,
+        # the shape seen first, until one explains the outline.
+        order = ([{shape_seen}] if shape_seen else []) + [set(SHAPES) - {shape_seen}]
         for face in range(1, len(RESTING_FACES)):
-            if fits and min(f.cost_px for _, f in fits) <= GOOD_COST_PX:
-                break
-            fits += fits_of(set(SHAPES), face)
+            for shapes in order:
+                if fits and min(f.cost_px for _, f in fits) <= GOOD_COST_PX:
+                    break
+                fits += fits_of(shapes, face)
         tried.extend(fits + discarded)
         if not fits:
             return None
