@@ -8,7 +8,10 @@ table-plane box fit for the centre, landmarks and flags.
 The shape: the paper's size gives the first guess, and the catalogue boxes of that shape are fitted
 to the outlines. The disparity of plain paint is noisy (the size's error reaches 5 cm now and then),
 so when no box of that shape explains the outline, the other shapes' boxes are fitted too and the
-best-fitting box decides. The reported shape is that box's.
+best-fitting box decides. The reported shape is that box's. A push may knock a prism over: when no
+upright box explains the outline, the boxes lying on a side are fitted too (the fit's dims say how
+the box rests). A fit that still explains nothing reports a sigma as large as a tilt could make its
+error (issue 7; docs/benchmarks.md "Issue 7: perception's poor fits").
 """
 
 from __future__ import annotations
