@@ -10,8 +10,9 @@ and every Q is -d. This module answers the other question, breadth-first and exh
 
 Each candidate sequence is followed on ``samples`` particles (the program's outcomes are sampled,
 so a sequence that works only by luck scores low). An action is applicable to a sequence when it is
-applicable in at least half of its particles, as in the planner. A particle counts as having reached
-the goal once the goal held after one of its actions: the closed loop stops there.
+applicable in at least half of its particles, as in the planner; on a particle where it is not,
+the plan cannot be carried on, and that particle reaches nothing more. A particle counts as having
+reached the goal once the goal held after one of its actions: the closed loop stops there.
 
 All sequences of one length are one particle array on the vectorised engine, so a depth-4 search
 over ~20 actions is a few engine steps on ~10^5-10^6 particles. When a level would exceed
@@ -93,13 +94,14 @@ def _draw(ps0: ParticleSet, n: int, rng) -> ParticleSet:
 
 
 def _levels(domain: Domain, ps0: ParticleSet, depth: int, samples: int, max_sequences: int, rng):
-    """Breadth-first over action sequences. Yields, for each length 1..depth, (prefixes, t_reach,
-    exhaustive, first_columns): prefixes (G, L) the action columns of each sequence; t_reach (G,
-    samples) the number of actions after which the goal first held on each particle (depth + 1:
-    not yet); exhaustive so far; the first actions applicable in the start belief."""
+    """Breadth-first over action sequences. Yields, for each length L = 1..depth, (prefixes, t_reach,
+    exhaustive): prefixes (G, L) the action columns of each sequence; t_reach (G, samples) the
+    number of actions after which the goal first held on each particle (depth + 1: not (yet));
+    whether every applicable sequence so far was followed."""
     eng = domain.engine
     ps = _draw(ps0, samples, rng)
     t_reach = np.full(samples, depth + 1)
+    stuck = np.zeros(samples, bool)  # the sequence met an action not applicable on this particle
     prefixes = np.zeros((1, 0), np.intp)
     exhaustive = True
     for level in range(1, depth + 1):
@@ -113,10 +115,14 @@ def _levels(domain: Domain, ps0: ParticleSet, depth: int, samples: int, max_sequ
             keep = np.sort(rng.choice(g.size, size=max_sequences, replace=False))
             g, a, exhaustive = g[keep], a[keep], False
         rows = (g[:, None] * samples + np.arange(samples)).ravel()
-        ps = eng.step(ps.take(rows), domain.action_index[np.repeat(a, samples)], rng)
+        cols = np.repeat(a, samples)
+        # where the action is not applicable the robot could not carry the plan on: that particle
+        # keeps what it had reached so far and reaches nothing more
+        stuck = stuck[rows] | ~app[rows, cols]
+        ps = eng.step(ps.take(rows), domain.action_index[cols], rng)
         ok, _ = eng.holds(ps, domain.goal_query, rng)
         t_reach = t_reach[rows]
-        t_reach[ok & (t_reach > depth)] = level
+        t_reach[ok & ~stuck & (t_reach > depth)] = level
         prefixes = np.concatenate([prefixes[g], a[:, None]], axis=1)
         yield prefixes, t_reach.reshape(-1, samples), exhaustive
 
@@ -245,20 +251,24 @@ def plan_open_loop(domain: Domain, start=None, *, horizon: int = 4, samples: int
 def _reestimate(domain: Domain, ps0: ParticleSet, sequences: list[tuple[int, ...]], horizon: int,
                 samples: int, rng) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Returns and goal indicators of each sequence on ``samples`` fresh particles, all sequences in
-    one particle array (a sequence's actions are stepped whether or not they are applicable in
-    every sample: the loop would replan there, and this only ranks the candidates)."""
+    one particle array. As in the search, a particle on which the sequence's next action is not
+    applicable reaches nothing more."""
     eng = domain.engine
     n = len(sequences)
     ps = _draw(ps0, n * samples, rng)
     seq_of = np.repeat(np.arange(n), samples)
     t_reach = np.full(n * samples, horizon + 1)
+    stuck = np.zeros(n * samples, bool)
     for level in range(1, max(len(s) for s in sequences) + 1):
         active = np.array([len(s) >= level for s in sequences])[seq_of]
         cols = np.array([s[level - 1] if len(s) >= level else -1 for s in sequences])[seq_of]
         idx = np.flatnonzero(active)
-        moved = eng.step(ps.take(idx), domain.action_index[cols[idx]], rng)
+        before = ps.take(idx)
+        _names, app = eng.applicable(before, domain.applicable_pattern, rng, actions=domain.action_terms)
+        stuck[idx] |= ~app[np.arange(idx.size), cols[idx]]
+        moved = eng.step(before, domain.action_index[cols[idx]], rng)
         ok, _ = eng.holds(moved, domain.goal_query, rng)
-        newly = idx[ok & (t_reach[idx] > horizon)]
+        newly = idx[ok & ~stuck[idx] & (t_reach[idx] > horizon)]
         t_reach[newly] = level
         ps = _scatter(ps, idx, moved)
     ret = -t_reach

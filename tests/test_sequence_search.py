@@ -124,3 +124,18 @@ def test_relaff_scenes_solvable_keeps_scenes_the_robot_can_solve(tmp_path, capsy
     capsys.readouterr()
     assert main(["scenes", "--solvable", "--solvable-p", "0", "--out", str(out)]) == 2
     assert "--solvable-p must be in (0, 1], got 0.0" in capsys.readouterr().err
+
+
+def test_a_particle_on_which_the_next_action_is_not_applicable_reaches_nothing_more(tmp_path, monkeypatch):
+    # the pushes are applicable only at the start (x < 5): after a coin that moved o1 to x = 20, a
+    # push is not applicable, so (coin, push) can only reach the goal through the coin itself
+    coin = line_world.LINE_WORLD.replace(
+        "displX(O):t ~ val(-10) := action(tap(O, left, 10)).",
+        "displX(O):t ~ finite([0.5:20, 0.5:0]) := action(tap(O, left, 10)).")
+    monkeypatch.setattr(line_world, "LINE_WORLD", coin)
+    # the goal: o1 beyond y = 50 (a right push from y = 30), not reachable by taps
+    d = make_domain(tmp_path, "goal:t := coordY(o1):t ~= Y, Y > 50.", left_tap="true")
+    r = plan_open_loop(d, horizon=2, rng=0, rerank_samples=4000)
+    # the coin leaves x < 5 half of the time: then the push cannot follow, and the goal is missed
+    assert r.best == "push(o1,right,25)" and r.q[r.best] == -1.0
+    assert r.q["tap(o1,left,10)"] == pytest.approx(-(0.5 * 2 + 0.5 * 3), abs=0.06)
