@@ -10,9 +10,11 @@ planner decides once: stop when the goal holds under the belief (the weighted ma
 particles) or the action budget is spent, else plan from the belief's particles and send the best
 action to the executor, on the object's believed pose. The planning horizon is d or the actions
 left in the budget, whichever is fewer: a plan that needs more actions than are left is worth no
-more than none (with one action left, the action likeliest to reach the goal at once is best). It never reads the simulator's state. Its mode,
-the command it sent and the steps taken live in abstract state, updated by a periodic unrestricted
-event; every random number comes from a generator in that state.
+more than none (with one action left, the action likeliest to reach the goal at once is best). An
+action whose stroke never happened (no IK solution, or the force trigger stopped the approach) is
+not chosen again until another action has been carried out. It never reads the simulator's state.
+Its mode, the command it sent and the steps taken live in abstract state, updated by a periodic
+unrestricted event; every random number comes from a generator in that state.
 """
 
 from __future__ import annotations
