@@ -3,7 +3,7 @@ applicable first actions, and its success in the model world on the four goals.
 
     .venv/bin/python benchmarks/bench_planner.py                 # timing table + model-world sweep
     .venv/bin/python benchmarks/bench_planner.py --no-sweep --objects 2 3 6
-    .venv/bin/python benchmarks/bench_planner.py --no-timing --configs 10
+    .venv/bin/python benchmarks/bench_planner.py --no-timing --configs 10 [--planner search]
     .venv/bin/python benchmarks/bench_planner.py --no-timing --no-sweep --ablation   # optimise off vs on
 
 Timing: first, scenes with the anchors' numbers of applicable first actions (8, 12, 16 for 2, 3, 6
@@ -297,14 +297,14 @@ def sweep(args) -> None:
 
     spec = GenerationSpec(goals=(1, 2, 3, 4), objects=tuple(args.sweep_objects), configs=args.configs, seed=0)
     scenes = [s for s, _ in generate_scenes(spec, load_arm_reach())]
-    print(f"\n## Model world: {len(scenes)} scenes (relaff scenes --reachable, seed 0), "
+    print(f"\n## Model world: {len(scenes)} scenes (relaff scenes --reachable, seed 0), planner {args.planner}, "
           f"N_e = {args.episodes}, d = {args.horizon}, budget 4\n")
     print("| goal | objects | episodes | success | mean actions | no applicable action | mean plan ms |")
     print("|---|---|---|---|---|---|---|")
     cells: dict = {}
     for i, scene in enumerate(scenes):
         rec = run_episode(scene, scene.goal, EpisodeOptions(seed=1000 + i, world="model", perception="truth",
-                                                            scene_index=i),
+                                                            scene_index=i, planner=args.planner),
                           model=MODEL, episodes=args.episodes, horizon=args.horizon)
         cells.setdefault((scene.goal, len(scene.objects)), []).append(rec)
     total = []
@@ -328,6 +328,8 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--horizon", type=int, default=4)
     ap.add_argument("--configs", type=int, default=5, help="model-world scenes per (goal, objects)")
+    ap.add_argument("--planner", choices=("flat", "search"), default="flat",
+                    help="the sweep's planner: flat (Algorithm 1) or search (planning/sequence_search.py)")
     ap.add_argument("--sweep-objects", type=int, nargs="+", default=[2, 3])
     ap.add_argument("--no-anchors", dest="anchors", action="store_false",
                     help="skip the scenes with the anchors' 8, 12, 16 first actions for 2, 3, 6 objects")
