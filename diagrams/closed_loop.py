@@ -100,7 +100,8 @@ class LoopResult:
     Attributes:
         success: the goal holds in the true final state.
         reason: why the loop stopped: "goal" (the belief says the goal holds), "budget",
-            "no applicable action".
+            "no applicable action", "objects not seen" (perception never saw some object, so no
+            belief could start; nothing was done).
         actions: the commanded actions in order; steps: the planner's decisions (LoopStep.to_dict()
             plus, per step, the true poses at its snapshot under "truth").
         initial, final: true poses {id: (x, y, yaw_deg)}; sim_seconds, wall_seconds.
@@ -384,6 +385,7 @@ def run_loop(scene: Scene, goal, options: LoopOptions = LoopOptions(), *, meshca
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import EventStatus
 
+    from diagrams.estimator_system import ObjectsNotSeen
     from diagrams.station import finish_recording, object_poses_cm
 
     if record_html is not None and meshcat is None:
@@ -424,7 +426,15 @@ def run_loop(scene: Scene, goal, options: LoopOptions = LoopOptions(), *, meshca
         meshcat.SetCameraPose(np.array(CAMERA_W), np.array(CAMERA_TARGET_W))
         meshcat.StartRecording()
     t_end = START_TIME_S + TIME_PER_ACTION_S * (options.max_actions + 1)
-    simulator.AdvanceTo(t_end)
+    try:
+        simulator.AdvanceTo(t_end)
+    except ObjectsNotSeen as e:
+        # nothing to plan on, nothing done: the loop ends here, as it does without applicable actions
+        if meshcat is not None:
+            finish_recording(meshcat, record_html)
+        final = object_poses_cm(plant, plant_context, scene.ids)
+        return LoopResult(true_goal_holds(goal, scene, final), "objects not seen", [], [], initial, final,
+                          [], [False], [], root.get_time(), time.perf_counter() - t_wall, [str(e)], record_html)
     if meshcat is not None:
         diagram.ForcedPublish(root)  # the final poses and belief, also into the recording
         finish_recording(meshcat, record_html)

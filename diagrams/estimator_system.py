@@ -34,6 +34,16 @@ SETTLE_S = 0.3
 FIRST_SIGHTING_TRIES = 4
 
 
+class ObjectsNotSeen(UserError):
+    """Perception never saw some objects of the scene in the first snapshots, so no belief can start.
+    The closed loop ends there (``run_loop``: reason "objects not seen"), it does not crash."""
+
+    def __init__(self, ids: list[str], snapshots: int):
+        self.ids = list(ids)
+        super().__init__(f"the first {snapshots} perception snapshots did not see {', '.join(ids)}: "
+                         "the state estimator needs a first sighting of every object to start its belief")
+
+
 @dataclass(frozen=True)
 class _State:
     belief: Belief | None = None
@@ -99,8 +109,7 @@ class AffordanceStateEstimator(LeafSystem):
             if unseen and st.snapshots < FIRST_SIGHTING_TRIES:
                 return replace(st, snapshots=st.snapshots + 1)  # look again
             if unseen:
-                raise UserError(f"the first {st.snapshots + 1} perception snapshots did not see {', '.join(unseen)}: "
-                                "the state estimator needs a first sighting of every object to start its belief")
+                raise ObjectsNotSeen(unseen, st.snapshots + 1)
             scene = WorldModel.believed_scene(observations, self.colours)
             _domain, pf = self.world.get(scene)
             rng = copy.deepcopy(st.rng)

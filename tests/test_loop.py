@@ -76,6 +76,20 @@ def test_no_applicable_action_ends_cleanly(tmp_path, capsys):
     assert "no applicable action" in out.err
 
 
+def test_objects_never_seen_end_the_loop_cleanly():
+    # every detection dropped: no belief can start, so nothing is planned or done, and no exception
+    options = LoopOptions(perception="truth", model=MODEL, episodes=50, missed_detection=1.0)
+    r = run_loop(PAPER, load_goal(1), options)
+    assert r.reason == "objects not seen" and not r.success and r.actions == [] and r.steps == []
+    assert "did not see o1, o2" in r.notes[0] and r.perception_ok_steps == [False]
+    from relaff_drake.evaluation.faults import Faults
+
+    rec = run_episode(PAPER, 1, EpisodeOptions(seed=0, world="physics", perception="truth", model=MODEL,
+                                               faults=Faults(missed_detection=1.0)))
+    check_episode_result(rec)
+    assert rec["stop_reason"] == "objects not seen" and rec["success"] is False and not rec["perception_ok"]
+
+
 def test_bad_goal_and_missing_model_are_one_clear_line(tmp_path, capsys):
     path = tmp_path / "paper.json"
     save_scene(PAPER, path)

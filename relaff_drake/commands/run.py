@@ -76,7 +76,8 @@ def format_step(step: dict) -> str:
 def format_end(result) -> str:
     why = {"goal": "the robot believes the goal holds",
            "budget": f"the action budget is spent ({len(result.actions)} actions)",
-           "no applicable action": "no applicable action: no arm can act on any object (out of reach or occluded)"}
+           "no applicable action": "no applicable action: no arm can act on any object (out of reach or occluded)",
+           "objects not seen": "objects not seen: " + "; ".join(result.notes)}
     lines = [f"stopped: {why.get(result.reason, result.reason)}",
              f"goal {'REACHED' if result.success else 'NOT reached'} (true final state); actions: "
              f"{', '.join(result.actions) or 'none'}; {result.sim_seconds:.1f} s simulated in {result.wall_seconds:.1f} s"]
