@@ -209,3 +209,15 @@ def test_faults_applied_from_a_seed():
     assert clean.friction_factors(["o1"], rng) == {"o1": 1.0} and clean.detected(rng)
     c, s = clean.perturb_observation([1, 2, 3], [4, 5, 6], rng)
     assert c.tolist() == [1, 2, 3] and s.tolist() == [4, 5, 6]
+
+
+def test_a_recognition_folder_gives_tables_5_and_6_and_the_confusion_of_actions(tmp_path):
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parent.parent / "eval" / "recognition"  # the committed run
+    out = tmp_path / "results.md"
+    write_results_doc([folder], out)
+    page = out.read_text()
+    assert "## `recognition`: action recognition (the paper's Tables 5 and 6)" in page
+    assert "| ObjMain and A (kind, distance) |" in page
+    assert "Confusion of actions (executed rows, predicted columns" in page and "| tap(left,10) |" in page

@@ -12,7 +12,7 @@ from relaff_drake.evaluation.faults import Faults
 from relaff_drake.evaluation.figures import faults_figure, figure13
 from relaff_drake.evaluation.provenance import machine_info
 from relaff_drake.evaluation.resultdir import ResultDir, load_result_dir
-from relaff_drake.evaluation.recognition import recognition_table
+from relaff_drake.evaluation.recognition import confusion_table, recognition_table
 from relaff_drake.evaluation.tables import cells_table, objects_label, table8
 
 
@@ -116,6 +116,10 @@ def write_results_doc(dirs: list[str | Path], out: str | Path, argv: list[str] |
         data = json.loads((path / "recognition.json").read_text())
         parts.append(f"## `{path.name}`: action recognition (the paper's Tables 5 and 6)\n")
         parts.append(recognition_table(data["summary"]))
+        if data["summary"].get("action_confusion"):
+            parts.append("\nConfusion of actions (executed rows, predicted columns; p = push, t = tap, L/R/B = left, "
+                         "right, both arms):\n")
+            parts.append(confusion_table(data["summary"]))
         s = data["summary"]
         parts.append(f"\n{s['recognised']} of {s['settings']} settings recognised ({s['skipped']} skipped: no "
                      f"executable candidate); {s['candidates_mean']:.1f} candidate (action, object) pairs on average.\n")
