@@ -34,6 +34,7 @@ No Drake is imported.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -188,10 +189,10 @@ def plan_open_loop(domain: Domain, start=None, *, horizon: int = 4, samples: int
     of Algorithm 1's line 4: a sequence that reaches the goal with its d-th action (-d) beats one that
     never does (-(d + 1)), which matters when the budget is d. (planning/planner.py sums d rewards and
     breaks that tie by p_goal instead.) A sequence shorter than d that has not reached the goal pays
-    -(d + 1) too. The ``rerank`` best sequences
-    are then re-estimated on ``rerank_samples`` fresh particles each; Q(a0) is the best re-estimated
-    return among a0's sequences (the search's own estimate for a first action none of whose
-    sequences was re-estimated), p_goal that sequence's probability of reaching the goal.
+    -(d + 1) too. The ``rerank`` best sequences are then re-estimated on ``rerank_samples`` fresh
+    particles each; Q(a0) is the best re-estimated return among a0's sequences (the search's own
+    estimate for a first action none of whose sequences was re-estimated), p_goal that sequence's
+    probability of reaching the goal.
 
     Args:
         domain, start, rng: as for planning.planner.plan.
@@ -201,10 +202,8 @@ def plan_open_loop(domain: Domain, start=None, *, horizon: int = 4, samples: int
         first_actions: consider only these first actions (texts).
     Returns:
         A PlanResult (q, best, p_goal, the re-estimated p_goal of each first action's best sequence in
-        p_goal_by_action, q_stderr from the re-estimate) with ``plan`` attached: the best sequence.
+        p_goal_by_action, q_stderr from the re-estimate) whose ``plan`` is the best sequence.
     """
-    import time
-
     _check(horizon, samples, max_sequences)
     t0 = time.perf_counter()
     rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
