@@ -105,9 +105,9 @@ def run(args) -> int:
     spec = GenerationSpec(goals=_int_list(args.goals, "--goals"), objects=_int_list(args.objects, "--objects"),
                           configs=args.configs, seed=args.seed, max_actions=args.max_actions,
                           shapes=tuple(s.strip() for s in args.shapes.split(",")))
-    reach = load_arm_reach() if args.reachable or args.solvable else None
     if not 0.0 < args.solvable_p <= 1.0:
         raise UserError(f"--solvable-p must be in (0, 1], got {args.solvable_p}")
+    reach = load_arm_reach() if args.reachable or args.solvable else None
     solvable = load_solvable(spec, args.model, args.solvable_p) if args.solvable else None
     cells = [(g, n, c) for g in spec.goals for n in spec.objects for c in range(spec.configs)]
     # the order of generate_scenes; a bar because --solvable searches every candidate (~1-3 s each)

@@ -12,8 +12,9 @@ That count ignores which arm reaches where, occlusion, and which way each arm ta
 it accepts have no plan the robot could carry out (an object only the right arm reaches that must
 move right). `relaff scenes --solvable` therefore also asks the robot's own domain: a scene is kept
 only when an open-loop search on the learned program (planning/sequence_search.py) finds a sequence
-within the budget that reaches the goal with probability >= 0.5. The hook is passed in by the
-command layer, so this core module imports no upper layer.
+within the budget that reaches the goal with probability >= --solvable-p (0.8, re-estimated on
+fresh samples). The hook is passed in by the command layer, so this core module imports no upper
+layer.
 
 Every scene is built as a scene-format.md dict and validated by `relaff_drake.scene.parse_scene`
 (on the table, no overlaps). Each configuration draws from its own generator seeded by
