@@ -104,36 +104,35 @@ def is_ground(term) -> bool:
     return True
 
 
+def subterms(term):
+    """``term`` and every term inside it, depth first: a compound's arguments, a list's items, a
+    timed term's term."""
+    yield term
+    if isinstance(term, Struct):
+        inner = term.args
+    elif isinstance(term, LList):
+        inner = term.items
+    elif isinstance(term, Timed):
+        inner = (term.term,)
+    else:
+        return
+    for t in inner:
+        yield from subterms(t)
+
+
 def term_vars(term, out: list | None = None) -> list:
     """The variables of ``term`` in order of first appearance."""
     out = [] if out is None else out
-    if isinstance(term, Var):
-        if term not in out:
-            out.append(term)
-    elif isinstance(term, Struct):
-        for a in term.args:
-            term_vars(a, out)
-    elif isinstance(term, LList):
-        for a in term.items:
-            term_vars(a, out)
-    elif isinstance(term, Timed):
-        term_vars(term.term, out)
+    for t in subterms(term):
+        if isinstance(t, Var) and t not in out:
+            out.append(t)
     return out
 
 
 def term_atoms(term, out: set | None = None) -> set:
     """The atoms (constants) occurring in ``term``, added to ``out``."""
     out = set() if out is None else out
-    if isinstance(term, Atom):
-        out.add(term)
-    elif isinstance(term, Struct):
-        for a in term.args:
-            term_atoms(a, out)
-    elif isinstance(term, LList):
-        for a in term.items:
-            term_atoms(a, out)
-    elif isinstance(term, Timed):
-        term_atoms(term.term, out)
+    out.update(t for t in subterms(term) if isinstance(t, Atom))
     return out
 
 
