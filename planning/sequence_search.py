@@ -117,15 +117,23 @@ def _levels(domain: Domain, ps0: ParticleSet, depth: int, samples: int, max_sequ
             g, a, exhaustive = g[keep], a[keep], False
         rows = (g[:, None] * samples + np.arange(samples)).ravel()
         cols = np.repeat(a, samples)
-        # where the action is not applicable the robot could not carry the plan on: that particle
-        # keeps what it had reached so far and reaches nothing more
-        stuck = stuck[rows] | ~app[rows, cols]
-        ps = eng.step(ps.take(rows), domain.action_index[cols], rng)
-        ok, _ = eng.holds(ps, domain.goal_query, rng)
-        t_reach = t_reach[rows]
-        t_reach[ok & ~stuck & (t_reach > depth)] = level
+        ps, stuck, t_reach = _follow(domain, ps.take(rows), cols, app[rows, cols], stuck[rows], t_reach[rows],
+                                     level, depth, rng)
         prefixes = np.concatenate([prefixes[g], a[:, None]], axis=1)
         yield prefixes, t_reach.reshape(-1, samples), exhaustive
+
+
+def _follow(domain: Domain, ps: ParticleSet, cols: np.ndarray, applicable: np.ndarray, stuck: np.ndarray,
+            t_reach: np.ndarray, level: int, depth: int, rng):
+    """One action of each particle's plan: the actions ``cols`` (columns of ``domain.actions``)
+    stepped on ``ps``. Where its action is not ``applicable`` the robot could not carry the plan on:
+    that particle keeps what it had reached so far and reaches nothing more (``stuck``). Returns the
+    stepped particles, and new stuck and t_reach arrays (t_reach = ``level`` where the goal first
+    holds on a particle not stuck; above ``depth``: not yet)."""
+    stuck = stuck | ~applicable
+    moved = domain.engine.step(ps, domain.action_index[cols], rng)
+    ok, _ = domain.engine.holds(moved, domain.goal_query, rng)
+    return moved, stuck, np.where(ok & ~stuck & (t_reach > depth), level, t_reach)
 
 
 def shortest_plan(domain: Domain, start=None, *, depth: int = 4, samples: int = DEFAULT_SAMPLES,
@@ -264,11 +272,8 @@ def _reestimate(domain: Domain, ps0: ParticleSet, sequences: list[tuple[int, ...
         idx = np.flatnonzero(active)
         before = ps.take(idx)
         _names, app = eng.applicable(before, domain.applicable_pattern, rng, actions=domain.action_terms)
-        stuck[idx] |= ~app[np.arange(idx.size), cols[idx]]
-        moved = eng.step(before, domain.action_index[cols[idx]], rng)
-        ok, _ = eng.holds(moved, domain.goal_query, rng)
-        newly = idx[ok & ~stuck[idx] & (t_reach[idx] > horizon)]
-        t_reach[newly] = level
+        moved, stuck[idx], t_reach[idx] = _follow(domain, before, cols[idx], app[np.arange(idx.size), cols[idx]],
+                                                  stuck[idx], t_reach[idx], level, horizon, rng)
         ps = _scatter(ps, idx, moved)
     ret = -t_reach
     return ([ret[seq_of == i].astype(float) for i in range(n)],
