@@ -36,7 +36,7 @@ import numpy as np  # noqa: E402
 
 from planning.domain import build_domain  # noqa: E402
 from planning.goals import load_goal  # noqa: E402
-from planning.planner import plan  # noqa: E402
+from planning.planner import DEFAULT_PLANNER, PLANNERS, plan  # noqa: E402
 from relaff_drake.errors import UserError  # noqa: E402
 from relaff_drake.scene import footprint_penetration, parse_scene  # noqa: E402
 
@@ -328,7 +328,7 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--horizon", type=int, default=4)
     ap.add_argument("--configs", type=int, default=5, help="model-world scenes per (goal, objects)")
-    ap.add_argument("--planner", choices=("flat", "search"), default="flat",
+    ap.add_argument("--planner", choices=PLANNERS, default=DEFAULT_PLANNER,
                     help="the sweep's planner: flat (Algorithm 1) or search (planning/sequence_search.py)")
     ap.add_argument("--sweep-objects", type=int, nargs="+", default=[2, 3])
     ap.add_argument("--no-anchors", dest="anchors", action="store_false",

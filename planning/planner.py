@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from relaff_drake.dc import ParticleSet
+from relaff_drake.evaluation.records import PLANNERS
 
 from planning.domain import Domain
 
@@ -36,8 +37,8 @@ DEFAULT_EPISODES = 1000
 DEFAULT_HORIZON = 4
 # "flat": Algorithm 1 (this module, the default); "search": the open-loop search of
 # planning/sequence_search.py (Q from each first action's best continuation, not a random one).
-PLANNERS = ("flat", "search")
-DEFAULT_PLANNER = "flat"
+# The names are the harness's (relaff_drake/evaluation/records.py), so the CLI and the loops agree.
+DEFAULT_PLANNER = PLANNERS[0]
 
 
 @dataclass

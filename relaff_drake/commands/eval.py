@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from relaff_drake.errors import UserError
+from relaff_drake.evaluation.records import PLANNERS
 
 
 def add_arguments(parser) -> None:
@@ -20,7 +21,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--max-actions", type=int, default=4, help="action budget per episode (default 4)")
     parser.add_argument("--seed", type=int, default=0, help="run seed; each episode's seed derives from it "
                                                            "and the scene index")
-    parser.add_argument("--planner", choices=("flat", "search"), default="flat",
+    parser.add_argument("--planner", choices=PLANNERS, default=PLANNERS[0],
                         help="flat: the paper's Algorithm 1 (default); search: open-loop search over action sequences")
     parser.add_argument("--faults", default=None,
                         help="perception-noise=SIGMA_CM,friction=±R,missed-detection=P,action-noise=SIGMA_CM")

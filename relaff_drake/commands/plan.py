@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 from relaff_drake.errors import UserError
+from relaff_drake.evaluation.records import PLANNERS
 
 
 def add_arguments(parser) -> None:
@@ -19,7 +20,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--episodes", type=int, default=None, help="N_e, episodes per first action (default 1000)")
     parser.add_argument("--horizon", type=int, default=None, help="d, actions per episode (default 4)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the planner's generator (default 0)")
-    parser.add_argument("--planner", choices=("flat", "search"), default="flat",
+    parser.add_argument("--planner", choices=PLANNERS, default=PLANNERS[0],
                         help="flat: the paper's Algorithm 1 (default); search: open-loop search over action sequences, "
                              "Q from each first action's best continuation (N_e does not apply)")
     parser.add_argument("--json", action="store_true",

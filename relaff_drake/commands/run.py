@@ -9,6 +9,7 @@ import json
 import sys
 
 from relaff_drake.errors import UserError
+from relaff_drake.evaluation.records import PLANNERS
 
 
 def add_arguments(parser) -> None:
@@ -23,7 +24,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--max-actions", type=int, default=4, help="the action budget (default 4, as in the paper)")
     parser.add_argument("--episodes", type=int, default=1000, help="planner episodes per first action (default 1000)")
     parser.add_argument("--horizon", type=int, default=4, help="planner horizon d (default 4)")
-    parser.add_argument("--planner", choices=("flat", "search"), default="flat",
+    parser.add_argument("--planner", choices=PLANNERS, default=PLANNERS[0],
                         help="flat: the paper's Algorithm 1 (default); search: open-loop search over action sequences")
     parser.add_argument("--particles", type=int, default=1000, help="particles of the belief (default 1000)")
     parser.add_argument("--seed", type=int, default=0, help="seed of every random choice (default 0)")

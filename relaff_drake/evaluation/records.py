@@ -35,7 +35,7 @@ from relaff_drake.evaluation.faults import Faults
 
 WORLDS = ("physics", "model")
 PERCEPTIONS = ("stereo", "truth")
-PLANNERS = ("flat", "search")  # planning.planner.PLANNERS (the core does not import planning)
+PLANNERS = ("flat", "search")  # the loops' planners (planning/planner.py plan_with; the default first)
 STATUSES = ("ok", "error", "timeout")
 REQUIRED = {"success": bool, "actions": list, "motor_ok": bool, "perception_ok": bool, "plan_seconds": list}
 HARNESS_KEYS = ("scene_index", "seed", "name", "goal", "objects", "status", "error", "n_actions",
