@@ -10,9 +10,17 @@ planner decides once: stop when the goal holds under the belief (the weighted ma
 particles) or the action budget is spent, else plan from the belief's particles and send the best
 action to the executor, on the object's believed pose. The planning horizon is d or the actions
 left in the budget, whichever is fewer: a plan that needs more actions than are left is worth no
-more than none (with one action left, the action likeliest to reach the goal at once is best). An
-action whose stroke never happened (no IK solution, or the force trigger stopped the approach) is
-not chosen again until another action has been carried out. It never reads the simulator's state.
+more than none (with one action left, the action likeliest to reach the goal at once is best).
+
+An action whose stroke never happened (the executor's IK refused it: phase "unreachable"; or the
+force trigger stopped the approach) blocks its family (``Block.covers``): every action on the same
+object, of the same kind, whose hands include the failed hand (tap(o,left,20) blocks tap(o,left,10)
+as well, whose approach is the same path; push(o,left,25) blocks push(o,left,*) and push(o,both,*);
+a failed push(o,both,*) blocks push(o,both,*) only, since either hand may have been the one). The
+block holds, whatever else is carried out, until the situation around the object has changed
+(``Block.lifted``): the object, or an object that was within NEIGHBOUR_CM of it, has moved by more
+than MOVED_CM in the belief since the failure. A force stop on the retreat blocks nothing (the
+stroke happened). It never reads the simulator's state.
 Its mode, the command it sent and the steps taken live in abstract state, updated by a periodic
 unrestricted event; every random number comes from a generator in that state.
 """
@@ -21,6 +29,7 @@ from __future__ import annotations
 
 import copy
 import enum
+import math
 import time
 from dataclasses import dataclass, field, replace
 
@@ -33,7 +42,7 @@ from planning.domain import Domain, build_domain
 from planning.goals import Goal
 from planning.motor_skills import ObjectBelief
 from planning.planner import DEFAULT_EPISODES, DEFAULT_HORIZON, DEFAULT_PLANNER, PLANNERS, plan_with
-from relaff_drake.actions import parse_action
+from relaff_drake.actions import Action, parse_action
 from relaff_drake.catalogue import CATALOGUE
 from relaff_drake.errors import UserError
 from relaff_drake.estimator import DEFAULT_PARTICLES, Belief, ParticleFilter
@@ -46,6 +55,14 @@ UPDATE_PERIOD_S = 0.05
 GOAL_BELIEF = 0.5
 # The catalogue model the robot assumes for a shape when perception gives no model hint.
 SHAPE_DEFAULT_MODEL = {"sprism": "sprism_a", "bprism": "bprism_a", "lbar": "lbar"}
+# A blocked action's neighbourhood: an object farther than this from the blocked object's centre
+# cannot have been in the way of its hand (the pre-action pose is the object's half-size, a 2 cm gap
+# and the paddle, about 10 cm, behind the object, and the hand comes down from above near it).
+NEIGHBOUR_CM = 20.0
+# A block is lifted when the object or a neighbour moved by more than this: the paper's ±2 cm
+# perceptual tolerance; an untouched object's belief drifts by tenths of a cm between snapshots,
+# so a re-estimate alone does not make the same stroke worth trying again.
+MOVED_CM = 2.0
 
 
 class WorldModel:
@@ -102,6 +119,47 @@ class WorldModel:
         return self._cache[belief.model_key]
 
 
+@dataclass(frozen=True)
+class Block:
+    """An action whose stroke never happened, and every object's believed centre (cm) just after.
+
+    Attributes:
+        action: the failed action.
+        centres: ((id, x, y), ...) from the belief that includes the failure.
+    """
+
+    action: Action
+    centres: tuple[tuple[str, float, float], ...]
+
+    @classmethod
+    def after(cls, action: Action, belief: Belief) -> "Block":
+        return cls(action, tuple((i, float(e.mean[0]), float(e.mean[1])) for i, e in belief.objects.items()))
+
+    def covers(self, a: Action) -> bool:
+        """Whether ``a`` would meet what stopped the failed action: the same object and kind, and a
+        hand of the failed action (a failed two-arm push covers two-arm pushes only: either of its
+        hands may have been the one, so the single-arm pushes stay)."""
+        f = self.action
+        if a.obj != f.obj or a.kind != f.kind:
+            return False
+        return a.arm == "both" if f.arm == "both" else f.arm in a.arms_used
+
+    def lifted(self, belief: Belief) -> bool:
+        """Whether the situation around the object has changed since: the object, or an object then
+        within NEIGHBOUR_CM of it, has moved by more than MOVED_CM in ``belief``."""
+        then = {i: (x, y) for i, x, y in self.centres}
+        ox, oy = then[self.action.obj]
+        for i, (x, y) in then.items():
+            if i != self.action.obj and math.hypot(x - ox, y - oy) > NEIGHBOUR_CM:
+                continue
+            now = belief.objects.get(i)
+            if now is None:  # no longer believed in: the situation is not the one that failed
+                return True
+            if math.hypot(now.mean[0] - x, now.mean[1] - y) > MOVED_CM:
+                return True
+        return False
+
+
 class Phase(enum.Enum):
     WAITING = "waiting"  # for a belief that includes the last command's effect
     FINISHED = "finished"
@@ -120,6 +178,7 @@ class LoopStep:
     goal_belief: float  # share of the belief in which the goal holds
     plan_seconds: float | None
     command_id: int | None
+    blocked: tuple[str, ...] = ()  # the failed actions whose families were not considered
 
     def to_dict(self) -> dict:
         return {"index": self.index, "belief": self.belief, "action": self.action,
@@ -128,7 +187,7 @@ class LoopStep:
                 "p_goal": None if self.p_goal is None else round(self.p_goal, 4),
                 "goal_belief": round(self.goal_belief, 4),
                 "plan_seconds": None if self.plan_seconds is None else round(self.plan_seconds, 4),
-                "command_id": self.command_id}
+                "command_id": self.command_id, "blocked": list(self.blocked)}
 
 
 @dataclass(frozen=True)
@@ -151,9 +210,10 @@ class _State:
     report: LoopReport = field(default_factory=LoopReport)
     last_update_id: int = -1
     rng: np.random.Generator | None = None
-    # Actions the executor could not start (no IK solution for the believed pose) since the last
-    # executed one: not chosen again until something has moved.
-    blocked: frozenset = frozenset()
+    # Blocks of actions whose stroke never happened (no IK solution for the believed pose, or a
+    # force stop on the approach): their families are not chosen until the block is lifted (the
+    # object or a near neighbour moved in the belief; see Block).
+    blocked: tuple[Block, ...] = ()
 
     def __deepcopy__(self, memo):
         # Drake clones abstract state (deepcopy) at every update; this state is never mutated in
@@ -231,17 +291,18 @@ class AffordancePlanner(LeafSystem):
         if belief.command_id < sent or not (status.finished and status.command_id == sent):
             return  # the last action is still running or its effect is not in the belief yet
         if st.command is not None and (status.phase == "unreachable" or status.stopped_by_force == "approach"):
-            # the stroke never happened: on the same believed poses the same action would fail again
-            # (no IK solution, or the hand touches something on its way), so choose among the others
-            st = replace(st, blocked=st.blocked | {str(st.command.action)})
-        elif status.phase == "done":
-            st = replace(st, blocked=frozenset())
+            # the stroke never happened: on the same believed poses its family would fail again (no IK
+            # solution, or the hand touches something on its way), so choose among the others
+            st = replace(st, blocked=st.blocked + (Block.after(st.command.action, belief),))
         new = self.decide(st, belief)
         state.get_mutable_abstract_state(self._state).set_value(new)
 
     def decide(self, st: _State, belief: Belief) -> _State:
         """One decision on ``belief`` (public so that it can be tested without a simulator)."""
         domain, _pf = self.world.lookup(belief)
+        # blocks whose object's surroundings have changed since are lifted now
+        blocks = tuple(b for b in st.blocked if not b.lifted(belief))
+        st = replace(st, blocked=blocks)
         rng = copy.deepcopy(st.rng)
         ps = belief.particles
         w = ps.weights()
@@ -252,7 +313,8 @@ class AffordancePlanner(LeafSystem):
 
         def finish(reason, plan_result=None):
             step = LoopStep(index, belief.to_dict(), None, None, dict(plan_result.q) if plan_result else {},
-                            None, goal_belief, plan_result.seconds if plan_result else None, None)
+                            None, goal_belief, plan_result.seconds if plan_result else None, None,
+                            tuple(str(b.action) for b in blocks))
             report = LoopReport(st.report.steps + (step,), True, reason)
             return replace(st, phase=Phase.FINISHED, report=report, last_update_id=belief.update_id, rng=rng)
 
@@ -261,7 +323,8 @@ class AffordancePlanner(LeafSystem):
         if n_sent >= self.max_actions:
             return finish("budget")
         t0 = time.perf_counter()
-        allowed = None if not st.blocked else [a for a in domain.actions if a not in st.blocked]
+        allowed = None if not blocks else [a for a in domain.actions
+                                           if not any(b.covers(parse_action(a)) for b in blocks)]
         # the episodes never look past the budget: with one action left, only the goal after it counts
         horizon = min(self.horizon, self.max_actions - n_sent)
         result = plan_with(self.planner, domain, ps, episodes=self.episodes, horizon=horizon, rng=rng,
@@ -274,6 +337,7 @@ class AffordancePlanner(LeafSystem):
         command = ActionCommand(action, object_belief(belief, domain.scene, action.obj),
                                 (st.command.command_id + 1) if st.command is not None else 1)
         step = LoopStep(index, belief.to_dict(), best, result.q[best], dict(result.q),
-                        result.p_goal, goal_belief, result.seconds, command.command_id)
+                        result.p_goal, goal_belief, result.seconds, command.command_id,
+                        tuple(str(b.action) for b in blocks))
         report = LoopReport(st.report.steps + (step,), False, None)
-        return _State(Phase.WAITING, command, report, belief.update_id, rng, st.blocked)
+        return _State(Phase.WAITING, command, report, belief.update_id, rng, blocks)
