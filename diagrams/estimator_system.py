@@ -9,8 +9,10 @@ stereo perception only then) at the first update, to start the belief, and again
 executor has finished a command whose effect the belief does not include yet, ``settle_s`` after the
 executor reported it finished (a pushed box may still slide): it predicts with that command's action
 and weighs by the snapshot. A command the executor could not start (phase "unreachable") changed
-nothing: only the snapshot is folded in. The belief and the filter's generator are its abstract
-state, updated by a periodic unrestricted event; it never reads the simulator's state.
+nothing: only the snapshot is folded in. What the executor's status says about a command (its notes,
+a force stop) is added to the belief's notes as "<action>: <note>", so episode records show it. The
+belief and the filter's generator are its abstract state, updated by a periodic unrestricted event;
+it never reads the simulator's state.
 """
 
 from __future__ import annotations
@@ -133,8 +135,11 @@ class AffordanceStateEstimator(LeafSystem):
         if action is None:
             belief = replace(belief, notes=belief.notes + (f"{command.action} was not executed: "
                                                            f"{'; '.join(status.notes) or 'unreachable'}",))
-        elif status.stopped_by_force:
-            belief = replace(belief, notes=belief.notes + (f"{command.action}: the hand's force trigger stopped the "
-                                                           f"{status.stopped_by_force}",))
+        else:
+            # what the executor said about an executed action (a force stop, a stroke cut short by the
+            # arm's reach, the action-noise fault's perturbation) goes into the episode record
+            said = ((f"the hand's force trigger stopped the {status.stopped_by_force}",) if status.stopped_by_force
+                    else ()) + tuple(status.notes)
+            belief = replace(belief, notes=belief.notes + tuple(f"{command.action}: {n}" for n in said))
         return _State(belief, rng, None, st.snapshots + 1)
 
