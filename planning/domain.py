@@ -5,7 +5,7 @@
   + goal clauses                                     planning/goals.py (goal:t)
   + near/left/inshelf                                planning/goals/relations.dc (unless already included)
   + scene facts                                      object/1, shape/2, coordX/coordY:0
-  + reachable/4 built-in                             the IK action spaces of planning/reachability.py
+  + reachable/6 (and /4) built-ins                   the IK action spaces of planning/reachability.py
 
 The engine knows every ground action the applicability clauses can derive for the scene's objects
 (``Domain.actions``), so the planner can step any of them. No Drake is imported.
@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from relaff_drake.actions import PAPER_DISTANCES_CM
+from relaff_drake.catalogue import CATALOGUE, SHAPES
 from relaff_drake.dc import DCError, PredicateRegistry, Program, REGISTRY, VectorEngine, VectorizeError
 from relaff_drake.dc.parser import parse_single, parse_term
 from relaff_drake.errors import UserError
@@ -64,9 +66,21 @@ class Domain:
 
 
 class ActionSpaces:
-    """``reachable(Arm, Kind, X, Y)`` as a table lookup: for each (arm, kind), whether an object centred
-    at a grid point is in that arm's action space (planning.reachability.reachable with its defaults:
-    the sprism_a footprint and the kind's shortest paper distance), on a REACH_GRID_CM grid."""
+    """The IK action spaces as table lookups, for the engines' reachable built-ins:
+
+    ``reachable(Arm, Kind, D, Shape, X, Y)`` (reachable/6, what planning/applicability.dc asks):
+        an object of ``Shape`` centred at (X, Y) cm is in ``Arm``'s action space for the action
+        Kind(D): every point of the whole stroke of length D, from the pre-action pose next to the
+        object, has an IK solution, for every catalogue model of that shape (a shape's models differ
+        in size, and the program knows only the shape). A stroke the arm cannot finish is cut short
+        by the executor and moves the object less than the model learned (exploration kept such
+        actions out of its action space, issue 5), so it is not applicable.
+    ``reachable(Arm, Kind, X, Y)`` (reachable/4): the start of the action's space only, the kind's
+        shortest stroke on the sprism_a footprint (planning.reachability.reachable's defaults): a
+        coarse "can that arm get at it" for users' programs and queries.
+
+    Both are planning.reachability.reachable tabulated on a REACH_GRID_CM grid of object centres.
+    """
 
     def __init__(self, maps: dict | None = None, step_cm: float = REACH_GRID_CM):
         from planning.reachability import MapsMissing, load_maps, reachable
@@ -81,20 +95,33 @@ class ActionSpaces:
         X, Y = np.meshgrid(gx, gy)
         self.nx = len(gx) + 2  # a False border: centres off the grid clip onto it
         self.ny = len(gy) + 2
-        self.tables = {}
-        # all five action spaces in one table, a bit each: one lookup per object answers all five
-        self.packed = np.zeros(self.ny * self.nx, np.uint8)
-        self.bit = {}
-        for arm, kind in (("left", "tap"), ("right", "tap"), ("left", "push"), ("right", "push"), ("both", "push")):
-            padded = np.zeros((self.ny, self.nx), bool)
-            padded[1:-1, 1:-1] = reachable(arm, kind, X, Y, maps=maps)
-            self.tables[(arm, kind)] = padded.ravel()
-            self.bit[(arm, kind)] = len(self.bit)
-            self.packed |= padded.ravel().astype(np.uint8) << self.bit[(arm, kind)]
 
-    def __call__(self, arm, kind, x, y):
-        """Whether objects centred at (x, y) cm are in ``arm``'s action space for ``kind``."""
-        return self.test(arm, kind, self.prepare(x, y))
+        def table(arm, kind, **kw):
+            padded = np.zeros((self.ny, self.nx), bool)
+            padded[1:-1, 1:-1] = reachable(arm, kind, X, Y, maps=maps, **kw)
+            return padded.ravel()
+
+        spaces = (("left", "tap"), ("right", "tap"), ("left", "push"), ("right", "push"), ("both", "push"))
+        self.tables = {}  # (arm, kind): reachable/4; (arm, kind, distance_cm, shape): reachable/6
+        for arm, kind in spaces:
+            self.tables[(arm, kind)] = table(arm, kind)
+            for d in PAPER_DISTANCES_CM[kind]:
+                for shape in SHAPES:
+                    sizes = {m.size_cm[:2] for m in CATALOGUE.values() if m.shape == shape}
+                    self.tables[(arm, kind, d, shape)] = np.logical_and.reduce(
+                        [table(arm, kind, distance_cm=d, size_cm=size) for size in sorted(sizes)])
+        # every action space in one table, a bit each: one lookup per object answers them all
+        self.bit = {key: i for i, key in enumerate(self.tables)}
+        assert len(self.bit) <= 64
+        self.packed = np.zeros(self.ny * self.nx, np.uint64)
+        for key, i in self.bit.items():
+            self.packed |= self.tables[key].astype(np.uint64) << np.uint64(i)
+        self.start_only = StartOfActionSpaces(self)
+
+    def __call__(self, arm, kind, distance_cm, shape, x, y):
+        """Whether objects of ``shape`` centred at (x, y) cm are in ``arm``'s action space for
+        kind(distance_cm) (reachable/6)."""
+        return self.test(arm, kind, distance_cm, shape, self.prepare(x, y))
 
     def cells(self, x, y) -> np.ndarray:
         """Flat table indices of the grid points nearest to (x, y)."""
@@ -112,34 +139,57 @@ class ActionSpaces:
         ix = np.clip(fx, 0, self.nx - 1, out=fx).astype(np.intp)
         return iy * self.nx + ix  # (not in place: x or y may be one number)
 
-    # reachable(Arm, Kind, X, Y) == test(Arm, Kind, prepare(X, Y)): the vectorised engine computes
-    # prepare once per plan for the same X, Y registers (relaff_drake.dc.vectorized, Compiler.registered)
-    prepared = (2, 3)
+    # reachable(Arm, Kind, D, Shape, X, Y) == test(Arm, Kind, D, Shape, prepare(X, Y)): the vectorised
+    # engine computes prepare once per plan for the same X, Y registers (relaff_drake.dc.vectorized,
+    # Compiler.registered), so each action's test is a shift of bits already looked up
+    prepared = (4, 5)
 
     def prepare(self, x, y) -> np.ndarray:
-        """The action-space bits (uint8, one per action space) of objects centred at (x, y) cm."""
+        """The action-space bits (uint64, one per action space) of objects centred at (x, y) cm."""
         return self.packed[self.cells(x, y)]
 
-    def test(self, arm, kind, bits):
-        """Whether ``bits`` (from ``prepare``) say ``arm``'s action space for ``kind`` holds them."""
-        k = self.bit.get((arm, kind))
+    def test(self, arm, kind, distance_cm, shape, bits):
+        """Whether ``bits`` (from ``prepare``) say the action space of (arm, kind, distance, shape)
+        holds them; no such space (a two-arm tap, a distance or shape of none of the paper's) is empty."""
+        return self._test(self.bit.get((arm, kind, float(distance_cm), shape)), bits)
+
+    @staticmethod
+    def _test(k, bits):
         if k is None:
-            return np.zeros(np.shape(bits), bool)  # e.g. a two-arm tap: no such action space
-        out = (np.asarray(bits) >> k) & 1  # 0 or 1: a valid bool array as it is
-        return out.view(bool) if out.ndim else bool(out)
+            return np.zeros(np.shape(bits), bool)
+        out = (np.asarray(bits) >> np.uint64(k)) & np.uint64(1)
+        return out.astype(bool) if out.ndim else bool(out)
 
     def builtin(self):
-        """``reachable/4`` for the engines: the ActionSpaces itself (see ``prepared``): an object's
-        grid cells are computed once per plan for its five action spaces, by the engine's common
+        """``reachable/6`` for the engines: the ActionSpaces itself (see ``prepared``): an object's
+        grid cells are computed once per plan for all its action spaces, by the engine's common
         subexpressions rather than a cache of the last arrays seen."""
         return self
+
+
+class StartOfActionSpaces:
+    """``reachable(Arm, Kind, X, Y)`` (reachable/4) on an ActionSpaces' packed table."""
+
+    prepared = (2, 3)
+
+    def __init__(self, spaces: ActionSpaces):
+        self.spaces = spaces
+
+    def __call__(self, arm, kind, x, y):
+        return self.test(arm, kind, self.prepare(x, y))
+
+    def prepare(self, x, y) -> np.ndarray:
+        return self.spaces.prepare(x, y)
+
+    def test(self, arm, kind, bits):
+        return ActionSpaces._test(self.spaces.bit.get((arm, kind)), bits)
 
 
 _SPACES: ActionSpaces | None = None
 
 
 def action_spaces() -> ActionSpaces:
-    """The shipped maps' action spaces, built once per process (~0.1 s)."""
+    """The shipped maps' action spaces, built once per process."""
     global _SPACES
     if _SPACES is None:
         _SPACES = ActionSpaces()
@@ -147,10 +197,22 @@ def action_spaces() -> ActionSpaces:
 
 
 def planning_registry(reachable=None) -> PredicateRegistry:
-    """The default built-ins plus ``reachable/4`` (default: the shipped IK maps)."""
+    """The default built-ins plus ``reachable/6`` (default: the shipped IK maps' ActionSpaces) and,
+    with the shipped maps, ``reachable/4``.
+
+    Args:
+        reachable: a vectorised ``fn(arm, kind, distance_cm, shape, x, y) -> bool`` for reachable/6
+            instead of the IK maps (tests, other robots).
+    """
     reg = REGISTRY.copy()
-    reg.register("reachable", 4, reachable or action_spaces().builtin(),
-                 "reachable(Arm, Kind, X, Y): an object at table (X, Y) cm is in Arm's action space for Kind")
+    spaces = action_spaces() if reachable is None else None
+    reg.register("reachable", 6, reachable or spaces.builtin(),
+                 "reachable(Arm, Kind, D, Shape, X, Y): an object of Shape at table (X, Y) cm is in Arm's "
+                 "action space for Kind(D), the whole stroke")
+    if spaces is not None:
+        reg.register("reachable", 4, spaces.start_only,
+                     "reachable(Arm, Kind, X, Y): an object at table (X, Y) cm is in Arm's action space for "
+                     "the start of Kind (its shortest stroke, the sprism_a footprint)")
     return reg
 
 
@@ -176,7 +238,8 @@ def build_domain(scene: Scene, goal: Goal, model: str | Path | None = None,
         goal: from planning.goals.load_goal; checked against the scene here.
         model: the affordance program (default models/affordances/default.dc).
         applicability: the applicability clauses; None when ``model`` defines applicable(A):t itself.
-        reachable: a vectorised ``fn(arm, kind, x, y) -> bool`` for reachable/4 (default: IK maps).
+        reachable: a vectorised ``fn(arm, kind, distance_cm, shape, x, y) -> bool`` for reachable/6
+            (default: the IK maps' ActionSpaces).
     Returns:
         The Domain.
     Raises:

@@ -1,5 +1,6 @@
-"""relaff query / relaff rollout on programs that call reachable/4: the IK maps' built-in is there
-(the same action spaces relaff plan uses), registered only when the program or query calls it."""
+"""relaff query / relaff rollout on programs that call reachable/4 or reachable/6: the IK maps'
+built-ins are there (the same action spaces relaff plan uses), registered only when the program or
+query calls them."""
 
 import json
 import subprocess
@@ -31,7 +32,7 @@ def _files(tmp_path, program=PROGRAM):
 def _expected(arm, kind, x, y):
     from planning.domain import action_spaces
 
-    return float(bool(action_spaces()(arm, kind, x, y)))
+    return float(bool(action_spaces().start_only(arm, kind, x, y)))
 
 
 def _json(capsys):
@@ -61,6 +62,20 @@ def test_rollout_sees_reachability_change(tmp_path, capsys):
     for actions, want in ((["tap(o1,right,20)"], 0.0), (["tap(o1,left,20)"], 1.0)):
         assert main(["rollout", prog, "--scene", scene, "--action", *actions, "--query", q,
                      "--samples", "10", "--json"]) == 0
+        assert _json(capsys) == want
+
+
+def test_query_calls_the_whole_stroke_action_spaces(tmp_path, capsys):
+    # reachable/6, as planning/applicability.dc asks it: a 20 cm right tap of a small prism at x = 0 is
+    # cut short by the arm's reach, the 10 cm one is not; reachable/4 (the start) says yes to both
+    from planning.domain import action_spaces
+
+    spaces = action_spaces()
+    assert spaces("right", "tap", 10, "sprism", 0.0, 40.0) and not spaces("right", "tap", 20, "sprism", 0.0, 40.0)
+    (tmp_path / "p.dc").write_text("p.\n")
+    for d, want in ((10, 1.0), (20, 0.0)):
+        assert main(["query", str(tmp_path / "p.dc"), "--query", f"reachable(right, tap, {d}, sprism, 0, 40)",
+                     "--samples", "5", "--json"]) == 0
         assert _json(capsys) == want
 
 

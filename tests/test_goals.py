@@ -12,7 +12,7 @@ from relaff_drake.scene import parse_scene
 MODEL = "tests/fixtures/planner/paper_model.dc"
 
 
-def everywhere(arm, kind, x, y):
+def everywhere(arm, kind, distance_cm, shape, x, y):  # reachable/6
     return np.ones(np.shape(x), bool)
 
 

@@ -21,12 +21,12 @@ from relaff_drake.observation import ObservedObject  # noqa: E402
 MODEL = Path(__file__).parent / "fixtures" / "planner" / "paper_model.dc"
 
 
-def workspace(arm, kind, x, y):
-    """A stand-in action space (the IK maps are tested elsewhere): the paper's workspace."""
+def workspace(arm, kind, distance_cm, shape, x, y):
+    """A stand-in reachable/6 (the IK maps are tested elsewhere): the paper's workspace."""
     return (np.abs(np.asarray(x)) < 30) & (np.asarray(y) > 20) & (np.asarray(y) < 60)
 
 
-def nowhere(arm, kind, x, y):
+def nowhere(arm, kind, distance_cm, shape, x, y):
     return np.zeros(np.shape(x), bool)
 
 

@@ -31,7 +31,7 @@ applicable(push(O, left, 25)):t := usable(O):t, at_start(O):t.
 TRANSITION = "models/affordances/transition.dc"
 
 
-def everywhere(arm, kind, x, y):
+def everywhere(arm, kind, distance_cm, shape, x, y):  # reachable/6
     return np.ones(np.shape(x), bool)
 
 
@@ -189,25 +189,54 @@ def test_all_first_actions_share_one_particle_array(tmp_path, monkeypatch):
 
 
 def test_action_spaces_lookup_agrees_with_the_ik_reachability():
-    # reachable/4 is planning.reachability.reachable tabulated on a 0.5 cm grid: exact on the grid,
-    # and off it wrong only within a quarter grid step of an action space's border.
+    # reachable/4 and /6 are planning.reachability.reachable tabulated on a 0.5 cm grid: exact on the
+    # grid, and off it wrong only within a quarter grid step of an action space's border.
     from planning.domain import action_spaces
     from planning.reachability import reachable
+    from relaff_drake.catalogue import CATALOGUE
 
     spaces = action_spaces()
     rng = np.random.default_rng(0)
     x, y = rng.uniform(-50, 50, 20000), rng.uniform(5, 75, 20000)
     gx, gy = np.round(x * 2) / 2, np.round(y * 2) / 2
-    for arm, kind in spaces.tables:
-        assert (spaces(arm, kind, gx, gy) == reachable(arm, kind, gx, gy)).all(), (arm, kind)
-        assert (spaces(arm, kind, x, y) == reachable(arm, kind, x, y)).mean() > 0.97, (arm, kind)
-    assert not spaces("left", "tap", np.array([400.0]), np.array([-90.0]))[0]  # off the grid: unreachable
-    assert not spaces("both", "tap", 0.0, 30.0).any()  # no two-arm tap
-    # the engine's form of the built-in: one packed lookup per object, a bit test per action space
+    start = spaces.start_only
+    for key in spaces.tables:
+        if len(key) == 2:  # reachable/4: the shortest stroke on the sprism_a footprint
+            assert (start(*key, gx, gy) == reachable(*key, gx, gy)).all(), key
+            assert (start(*key, x, y) == reachable(*key, x, y)).mean() > 0.97, key
+            continue
+        arm, kind, d, shape = key  # reachable/6: the whole stroke, for every model of the shape
+        want = np.logical_and.reduce([reachable(arm, kind, gx, gy, distance_cm=d, size_cm=m.size_cm)
+                                      for m in CATALOGUE.values() if m.shape == shape])
+        assert (spaces(arm, kind, d, shape, gx, gy) == want).all(), key
+    assert not start("left", "tap", np.array([400.0]), np.array([-90.0]))[0]  # off the grid: unreachable
+    assert not start("both", "tap", 0.0, 30.0).any()  # no two-arm tap
+    assert not spaces("right", "tap", 15, "sprism", 0.0, 30.0).any()  # not a paper distance: no space
+    # the engine's form of the built-ins: one packed lookup per object, a bit test per action space
     bits = spaces.prepare(x, y)
-    for arm, kind in spaces.tables:
-        assert (spaces.test(arm, kind, bits) == spaces.tables[(arm, kind)][spaces.cells(x, y)]).all()
-    assert spaces.builtin().prepared == (2, 3) and not spaces.test("both", "tap", bits).any()
+    for key in spaces.tables:
+        test = start.test if len(key) == 2 else spaces.test
+        assert (test(*key, bits) == spaces.tables[key][spaces.cells(x, y)]).all(), key
+    assert spaces.builtin().prepared == (4, 5) and start.prepared == (2, 3)
+
+
+def test_the_whole_stroke_and_the_shape_decide_the_action_space():
+    # Issue 7: in the physics evaluation 26 of 30 taps that moved their object far less than the
+    # model predicts had a stroke the arm could not finish (the executor cut it short), and 12 of 13
+    # pushes the executor refused were of big prisms, whose pre-action pose is nearer the robot.
+    from planning.domain import action_spaces
+
+    spaces = action_spaces()
+    x, y = np.meshgrid(np.arange(-40, 41, 1.0), np.arange(10, 70, 1.0))
+    for arm, kind, short, long in (("right", "tap", 10, 20), ("left", "push", 15, 25), ("both", "push", 15, 25)):
+        s, l = spaces(arm, kind, short, "sprism", x, y), spaces(arm, kind, long, "sprism", x, y)
+        assert l.sum() < s.sum() and not (l & ~s).any(), (arm, kind)
+        assert (spaces.start_only(arm, kind, x, y) & ~l).any()  # reachable/4 lets those through
+    small, big = spaces("right", "push", 15, "sprism", x, y), spaces("right", "push", 15, "bprism", x, y)
+    # a bprism's push starts 3-4 cm nearer the robot: in front of the robot (x = 0) its space begins
+    # further out by about that
+    middle = x[0] == 0
+    assert 2 <= y[:, middle][big[:, middle]].min() - y[:, middle][small[:, middle]].min() <= 5
 
 
 def test_uniform_choice_picks_the_drawn_true_column_in_either_layout():

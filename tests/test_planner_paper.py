@@ -52,7 +52,7 @@ def test_model_world_episode_reaches_goal_1():
 
 def test_model_world_is_reproducible_and_applies_perception_faults():
     scene = parse_scene(PAPER, "paper")
-    noisy = EpisodeOptions(seed=2, world="model", faults=Faults(perception_noise_cm=3.0, missed_detection=0.3))
+    noisy = EpisodeOptions(seed=4, world="model", faults=Faults(perception_noise_cm=3.0, missed_detection=0.3))
     a = run_episode(scene, 1, noisy, model=MODEL, episodes=100)
     b = run_episode(scene, 1, noisy, model=MODEL, episodes=100)
     strip = lambda r: {k: v for k, v in r.items() if k != "plan_seconds"}  # noqa: E731

@@ -41,9 +41,10 @@ def load_program(args):
 
 
 def registry_for(program, texts=()):
-    """The built-ins for ``program``: the default ones, plus ``reachable/4`` (the IK maps' action
-    spaces, as ``relaff plan`` uses them) when the program or a query/evidence text calls it and the
-    program does not define it. The planning package (and the maps) are imported only then.
+    """The built-ins for ``program``: the default ones, plus ``reachable/4`` and ``reachable/6`` (the
+    IK maps' action spaces, as ``relaff plan`` uses them) when the program or a query/evidence text
+    calls one that the program does not define. The planning package (and the maps) are imported
+    only then.
 
     Args:
         program: the parsed program.
@@ -56,16 +57,15 @@ def registry_for(program, texts=()):
     from relaff_drake.dc.parser import parse_term
     from relaff_drake.dc.terms import Struct
 
-    if any(c.key == ("reachable", 4) for c in program.clauses):
-        return REGISTRY
+    defined = {c.key[1] for c in program.clauses if c.key[0] == "reachable"}
     bodies = [g for c in program.clauses for g in c.body]
     for text in texts:
         try:
             bodies.extend(parse_term(text, "query"))
         except Exception:  # noqa: BLE001 -- a bad text is reported by the query itself
             continue
-    uses = any(isinstance(t, Struct) and t.functor == "reachable" and len(t.args) == 4
-               for g in bodies for _k, t, _time, _n in walk(g))
+    uses = any(isinstance(t, Struct) and t.functor == "reachable" and len(t.args) in (4, 6)
+               and len(t.args) not in defined for g in bodies for _k, t, _time, _n in walk(g))
     if not uses:
         return REGISTRY
     from planning.domain import planning_registry

@@ -42,7 +42,7 @@ def physics_executor():
 
 
 def domain_registry():
-    """The planner's built-ins (reachable/4 on the shipped IK maps). Module-level for pickling."""
+    """The planner's built-ins (reachable/6 and /4 on the shipped IK maps). Module-level for pickling."""
     from planning.domain import planning_registry
 
     return planning_registry()

@@ -50,7 +50,7 @@ class RegisteredPredicate:
 
 
 class PredicateRegistry:
-    """Built-in predicates backed by vectorised Python functions, e.g. ``reachable/4`` from the IK
+    """Built-in predicates backed by vectorised Python functions, e.g. ``reachable/6`` from the IK
     maps. A registered predicate is a test: every argument must be bound when it is called."""
 
     def __init__(self):

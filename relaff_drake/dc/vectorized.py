@@ -869,7 +869,7 @@ class Compiler:
         """A registered built-in: a mask op per branch. A built-in whose function has ``prepared``
         (argument positions) and ``prepare``/``test`` methods, with fn(*args) == test(*other args,
         prepare(*prepared args)), has its preparation computed as a common subexpression: once per
-        plan for the same argument registers (e.g. reachable/4's grid cells of one object's (X, Y)
+        plan for the same argument registers (e.g. reachable/6's grid cell of one object's (X, Y)
         for every arm and kind), not once per call."""
         pred = self.eng.registry.get(functor_key(term))
         prepared = tuple(getattr(pred.fn, "prepared", ()))

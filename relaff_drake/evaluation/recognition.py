@@ -206,7 +206,7 @@ class Domain:
         applicability: a DC file defining ``applicable(A):t`` (e.g. planning/applicability.dc), added
             to the affordance program; None: the program's own, or else every paper action.
         registry: a module-level function returning the PredicateRegistry those clauses need (e.g.
-            ``reachable/4`` backed by the IK maps); resolved by the command layer, so this module imports
+            ``reachable/6`` backed by the IK maps); resolved by the command layer, so this module imports
             no upper layer, and a function so process pools can pickle it.
     """
 
