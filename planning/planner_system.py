@@ -55,9 +55,11 @@ UPDATE_PERIOD_S = 0.05
 GOAL_BELIEF = 0.5
 # The catalogue model the robot assumes for a shape when perception gives no model hint.
 SHAPE_DEFAULT_MODEL = {"sprism": "sprism_a", "bprism": "bprism_a", "lbar": "lbar"}
-# A blocked action's neighbourhood: an object farther than this from the blocked object's centre
-# cannot have been in the way of its hand (the pre-action pose is the object's half-size, a 2 cm gap
-# and the paddle, about 10 cm, behind the object, and the hand comes down from above near it).
+# A blocked action's neighbourhood (centre to centre): where an object can be in its hand's way. The
+# hand comes down 2 cm beside the object's face (3 cm further back at most) and every point of the
+# paddle is within 11 cm of its contact point (planning/motor_skills.py): for a tap on a 4 cm wide
+# prism, a box centred 20 cm away is out of reach; a long side (a bprism's push, an L-bar) can let a
+# farther one touch, and that one moving away does not lift the block.
 NEIGHBOUR_CM = 20.0
 # A block is lifted when the object or a neighbour moved by more than this: the paper's ±2 cm
 # perceptual tolerance; an untouched object's belief drifts by tenths of a cm between snapshots,
