@@ -166,14 +166,22 @@ def test_planner_does_not_repeat_an_action_the_force_trigger_stopped_on_approach
     sim.AdvanceTo(0.1)
     second = planner.GetOutputPort("command").Eval(ctx)
     assert second.command_id == 2 and str(second.action) != str(first.action)
-    # a stroke that did happen (a force stop on the retreat) lifts the block
+    # a stroke that did happen (a force stop on the retreat) blocks nothing new, and lifts nothing:
+    # around o1 nothing has moved
     planner.GetInputPort("belief").FixValue(ctx, replace(first_belief(w, PAPER), update_id=2, command_id=2))
     planner.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus(2, "done", "retreat"))
     sim.AdvanceTo(0.2)
     third = planner.GetOutputPort("command").Eval(ctx)
-    steps = planner.GetOutputPort("report").Eval(ctx).steps
     assert third.command_id == 3
-    assert str(first.action) not in steps[1].q_table and str(first.action) in steps[2].q_table
+    # o1 moved 3 cm: the situation the approach failed in is gone, so the action is back
+    moved = [obs("o1", 13, 35), PAPER[1]]
+    planner.GetInputPort("belief").FixValue(ctx, replace(first_belief(w, moved), update_id=3, command_id=3))
+    planner.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus(3, "done"))
+    sim.AdvanceTo(0.3)
+    steps = planner.GetOutputPort("report").Eval(ctx).steps
+    assert str(second.action) in steps[2].q_table
+    assert str(first.action) not in steps[1].q_table and str(first.action) not in steps[2].q_table
+    assert str(first.action) in steps[3].q_table
 
 
 def test_planner_stops_on_goal_budget_and_no_applicable_action():
