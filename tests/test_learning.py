@@ -181,6 +181,24 @@ def test_one_mislabelled_sample_does_not_stretch_the_region():
     assert noisy.dy[0] > -10
 
 
+def test_region_is_not_an_empty_sliver_when_the_still_samples_lie_further_along():
+    # Issue 7: tap(10) of a small prism with a big prism beyond it, from our exploration: 4 moved
+    # near the main object, 6 still further along inside the prior. Moving one face at a time took
+    # the near face past the moved samples (u > 6.99); the two faces of an axis now move together.
+    from relaff_drake.learning import region as rg
+
+    u = np.array([-24.28, -0.01, 0.68, 1.46, 3.53, 3.65, 4.39, 4.45, 4.96, 5.42, 6.15, 6.37, 6.9, 7.08,
+                  7.73, 8.96, 9.12, 9.46, 9.98, 10.78])
+    v = np.array([-0.44, -0.66, -0.01, 1.22, -0.94, 0.35, 1.12, -0.63, 0.98, 1.0, 0.81, -0.6, 0.8, 0.07,
+                  0.57, 0.33, 0.15, 1.3, 0.04, 0.18])
+    moved = np.zeros(20, bool)
+    moved[[1, 2, 5, 7]] = True
+    box = rg.learn_box(u, v, moved, rg.prior_box(7.29))
+    assert box.contains(u[[2, 5, 7]], v[[2, 5, 7]]).all()
+    assert 4.45 < box.u_hi < 6.15 and box.u_lo == 0.0 and (box.v_lo, box.v_hi) == (-1.0, 1.0)
+    assert rg.accuracy(box, u, v, moved) == pytest.approx(0.9)
+
+
 def test_rows_without_a_stroke_are_left_out_unless_asked():
     from dataclasses import replace
 

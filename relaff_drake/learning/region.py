@@ -44,15 +44,20 @@ def prior_box(distance_cm: float) -> Box:
 
 
 def learn_box(u: np.ndarray, v: np.ndarray, moved: np.ndarray, prior: Box) -> Box | None:
-    """The box that classifies the samples best, found by coordinate ascent from the prior.
+    """The box that classifies the samples best, found by ascent from the prior, an axis at a time.
 
-    Each face in turn moves to the candidate position (half-way between neighbouring samples, or
-    the prior's face) with the most samples classified right, less PRIOR_WEIGHT if it leaves the
-    prior's face, the others held; among equally good positions the one nearest the prior's face wins, so where the data is silent the geometry
-    stands, and where samples constrain a face it sits half-way between the last moved and the
-    first still sample (maximum margin). Maximising accuracy rather than wrapping every moved
-    sample keeps one mislabelled sample (perception noise above the moved threshold) from
-    stretching the box.
+    The two faces of one axis move together, the other axis held: to the pair of candidate
+    positions (half-way between neighbouring samples, or the prior's faces) with the most samples
+    classified right, less PRIOR_WEIGHT for each face that leaves the prior's; among equally good
+    pairs the one nearest the prior's faces wins, so where the data is silent the geometry stands,
+    and where samples constrain a face it sits half-way between the last moved and the first still
+    sample (maximum margin). The axes alternate until neither changes. Maximising accuracy rather
+    than wrapping every moved sample keeps one mislabelled sample (perception noise above the moved
+    threshold) from stretching the box.
+
+    (Moving one face at a time got stuck: with few moved samples near the main object and still
+    ones further along the stroke, the near face jumped past the moved ones to cut the still ones
+    out, before the far face could; the learned box was an empty sliver. Issue 7.)
 
     Args:
         u, v: normalised coordinates of the secondary (N,).
@@ -65,41 +70,37 @@ def learn_box(u: np.ndarray, v: np.ndarray, moved: np.ndarray, prior: Box) -> Bo
     if moved.sum() < MIN_MOVED or len(u) < MIN_ROWS:
         return None
     faces = [prior.u_lo, prior.u_hi, prior.v_lo, prior.v_hi]
-    prior_faces = list(faces)
-    cands = []
-    for x in (u, u, v, v):
-        xs = np.unique(x)
-        cands.append(np.concatenate([(xs[1:] + xs[:-1]) / 2.0, [xs[0] - 1.0, xs[-1] + 1.0]]))
-
-    def inside(f):
-        return (u > f[0]) & (u < f[1]) & (v > f[2]) & (v < f[3])
-
     for _ in range(20):
         changed = False
-        for k in range(4):
-            c = np.concatenate([cands[k], [prior_faces[k]]])
-            x = u if k < 2 else v
-            lo, hi = (k // 2) * 2, (k // 2) * 2 + 1
-            other = faces.copy()
-            # Inside on the other axis, independent of this face:
-            other[k] = -np.inf if k in (0, 2) else np.inf
-            base = inside(other)
-            if k in (0, 2):
-                c = c[c < faces[hi]]
-                ins = base[:, None] & (x[:, None] > c[None, :])
-            else:
-                c = c[c > faces[lo]]
-                ins = base[:, None] & (x[:, None] < c[None, :])
-            # Samples classified right, less the price of leaving the prior's face.
-            score = (ins == moved[:, None]).sum(axis=0) - PRIOR_WEIGHT * (c != prior_faces[k])
-            best = np.flatnonzero(score >= score.max() - 1e-9)
-            pick = c[best[np.argmin(np.abs(c[best] - prior_faces[k]))]]
-            if pick != faces[k]:
-                faces[k] = float(pick)
+        for axis, (x, y) in enumerate(((u, v), (v, u))):
+            k = 2 * axis
+            other_lo, other_hi = faces[2 - k], faces[3 - k]
+            base = (y > other_lo) & (y < other_hi)
+            lo, hi = _best_pair(x, base, moved, (prior.u_lo, prior.u_hi, prior.v_lo, prior.v_hi)[k:k + 2])
+            if (lo, hi) != (faces[k], faces[k + 1]):
+                faces[k], faces[k + 1] = lo, hi
                 changed = True
         if not changed:
             break
     return Box(*faces)
+
+
+def _best_pair(x: np.ndarray, base: np.ndarray, moved: np.ndarray, prior: tuple[float, float]):
+    """The faces (lo, hi) on one axis that classify best the samples (inside = base & lo < x < hi),
+    less PRIOR_WEIGHT per face off the prior's; ties go to the pair nearest the prior's faces."""
+    xs = np.unique(x)
+    c = np.unique(np.concatenate([(xs[1:] + xs[:-1]) / 2.0, [xs[0] - 1.0, xs[-1] + 1.0], prior]))
+    # right(lo, hi) = #still + sum_i inside_i * (+1 moved, -1 still): one matrix product for all pairs
+    w = np.where(base, np.where(moved, 1.0, -1.0), 0.0)
+    above = x[None, :] > c[:, None]  # (candidate lo, sample)
+    below = x[None, :] < c[:, None]  # (candidate hi, sample)
+    score = (above * w) @ below.T.astype(float) + float((~moved).sum())
+    score -= PRIOR_WEIGHT * ((c != prior[0])[:, None].astype(float) + (c != prior[1])[None, :])
+    score[c[:, None] >= c[None, :]] = -np.inf  # lo < hi
+    best = np.argwhere(score >= score.max() - 1e-9)
+    near = np.abs(c[best[:, 0]] - prior[0]) + np.abs(c[best[:, 1]] - prior[1])
+    i, j = best[np.argmin(near)]
+    return float(c[i]), float(c[j])
 
 
 def accuracy(box: Box, u: np.ndarray, v: np.ndarray, moved: np.ndarray) -> float:
