@@ -34,7 +34,7 @@ def perceive_centres(scene: Scene) -> dict[str, tuple[float, float] | None]:
 def simulate_episode(ep: Episode) -> Outcome:
     """Simulate and perceive one exploratory action (see the module docstring)."""
     from diagrams.run_action import simulate_action
-    from planning.motor_skills import ActionUnreachable
+    from planning.motor_skills import STROKE_CUT_SHORT, ActionUnreachable
 
     scene = ep.scene
     seen_before = perceive_centres(scene)
@@ -43,7 +43,7 @@ def simulate_episode(ep: Episode) -> Outcome:
         out = simulate_action(scene, ep.action, check_reach=False)
     except ActionUnreachable as e:
         return Outcome(False, true_before, None, seen_before, None, note=f"no IK solution: {e}")
-    cut = [n for n in out.status.notes if "cut short" in n]
+    cut = [n for n in out.status.notes if n == STROKE_CUT_SHORT]
     if cut:
         # IK failed along the stroke: the object is not in the action space of this action (the
         # paper's definition; planning's reach maps test the start and the end of the stroke too).

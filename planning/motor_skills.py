@@ -256,6 +256,12 @@ class Segment:
             self.times, self.knots.T, np.zeros(n), np.zeros(n))
 
 
+# The plan's note when the arm cannot follow the stroke to its end (IK fails along the line): the
+# object moves less than the action says. Exploration leaves such rows out of the action space; the
+# closed loop does not try the action again until the object's surroundings change.
+STROKE_CUT_SHORT = "stroke cut short: the hand left the arm's reach"
+
+
 @dataclass
 class ActionPlan:
     action: Action
@@ -587,7 +593,7 @@ class MotorSkills:
                                    max(MIN_SEGMENT_S, 1.5 * D / STROKE_SPEED_M_S), "stroke",
                                    guarded=False, allow_short=True)
         if short:
-            notes.append("stroke cut short: the hand left the arm's reach")
+            notes.append(STROKE_CUT_SHORT)
         segments.append(stroke)
         q = stroke.knots[-1]
 

@@ -13,7 +13,8 @@ left in the budget, whichever is fewer: a plan that needs more actions than are 
 more than none (with one action left, the action likeliest to reach the goal at once is best).
 
 An action whose stroke never happened (the executor's IK refused it: phase "unreachable"; or the
-force trigger stopped the approach) blocks its family (``Block.covers``): every action on the same
+force trigger stopped the approach), or was cut short because the arm could not follow it to its end
+(planning.motor_skills.STROKE_CUT_SHORT), blocks its family (``Block.covers``): every action on the same
 object, of the same kind, whose hands include the failed hand (tap(o,left,20) blocks tap(o,left,10)
 as well, whose approach is the same path; push(o,left,25) blocks push(o,left,*) and push(o,both,*);
 a failed push(o,both,*) blocks push(o,both,*) only, since either hand may have been the one). The
@@ -40,7 +41,7 @@ from pydrake.systems.framework import LeafSystem
 from planning.action_executor import ActionCommand, ExecutionStatus
 from planning.domain import Domain, build_domain
 from planning.goals import Goal
-from planning.motor_skills import ObjectBelief
+from planning.motor_skills import STROKE_CUT_SHORT, ObjectBelief
 from planning.planner import DEFAULT_EPISODES, DEFAULT_HORIZON, DEFAULT_PLANNER, PLANNERS, plan_with
 from relaff_drake.actions import Action, parse_action
 from relaff_drake.catalogue import CATALOGUE
@@ -213,7 +214,7 @@ class _State:
     last_update_id: int = -1
     rng: np.random.Generator | None = None
     # Blocks of actions whose stroke never happened (no IK solution for the believed pose, or a
-    # force stop on the approach): their families are not chosen until the block is lifted (the
+    # force stop on the approach) or was cut short: their families are not chosen until the block is lifted (the
     # object or a near neighbour moved in the belief; see Block).
     blocked: tuple[Block, ...] = ()
 
@@ -292,9 +293,12 @@ class AffordancePlanner(LeafSystem):
         sent = -1 if st.command is None else st.command.command_id
         if belief.command_id < sent or not (status.finished and status.command_id == sent):
             return  # the last action is still running or its effect is not in the belief yet
-        if st.command is not None and (status.phase == "unreachable" or status.stopped_by_force == "approach"):
-            # the stroke never happened: on the same believed poses its family would fail again (no IK
-            # solution, or the hand touches something on its way), so choose among the others
+        failed = (status.phase == "unreachable" or status.stopped_by_force == "approach"
+                  or STROKE_CUT_SHORT in status.notes)
+        if st.command is not None and failed:
+            # the stroke never happened or was cut short: on the same believed poses its family would
+            # fail again (no IK solution, the hand touches something on its way, or the arm cannot
+            # follow the stroke), so choose among the others
             st = replace(st, blocked=st.blocked + (Block.after(st.command.action, belief),))
         new = self.decide(st, belief)
         state.get_mutable_abstract_state(self._state).set_value(new)

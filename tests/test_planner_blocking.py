@@ -132,6 +132,20 @@ def test_an_ik_refusal_blocks_push_families_by_hand(world):
     assert pushes == ["push(o2,left,15)", "push(o2,left,25)", "push(o2,right,15)", "push(o2,right,25)"]
 
 
+def test_a_stroke_cut_short_blocks_its_family(world):
+    # g4_n6_c04: push(o1,both,15) cut short at the edge of the arms' reach, sent three times
+    from planning.motor_skills import STROKE_CUT_SHORT
+
+    loop = Loop(world, "push(o2,both,15)")
+    s1 = loop.report(ExecutionStatus(1, "done", None, (STROKE_CUT_SHORT,)), scene())
+    assert s1.blocked == ("push(o2,both,15)",)
+    assert not any(a.startswith("push(o2,both,") for a in s1.q_table)
+    # another note (e.g. the action-noise fault's) is no failure
+    loop = Loop(world, "push(o2,both,15)")
+    s1 = loop.report(ExecutionStatus(1, "done", None, ("hand strokes perturbed",)), scene())
+    assert s1.blocked == () and "push(o2,both,15)" in s1.q_table
+
+
 def test_a_force_stop_on_the_retreat_blocks_nothing(world):
     loop = Loop(world, "tap(o2,left,20)")
     s1 = loop.report(ExecutionStatus(1, "done", "retreat"), scene())
