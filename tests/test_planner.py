@@ -252,3 +252,41 @@ def test_uniform_choice_picks_the_drawn_true_column_in_either_layout():
         for m in (mask, np.ascontiguousarray(mask.T).T):
             assert row_counts(m).tolist() == mask.sum(axis=1).tolist()
             assert uniform_choice(m, np.random.default_rng(9)).tolist() == want
+
+
+def _applicable_at_start(objects):
+    """The default applicability (planning/applicability.dc) on a scene, every action space open."""
+    scene = parse_scene({"objects": [{"id": f"o{i + 1}", "model": m, "x": x, "y": y}
+                                     for i, (m, x, y) in enumerate(objects)]}, "test")
+    d = build_domain(scene, load_goal(1), "tests/fixtures/planner/paper_model.dc", reachable=everywhere)
+    rng = np.random.default_rng(0)
+    names, mask = d.engine.applicable(d.engine.prior(4, rng), "applicable(A):t", rng)
+    return {a for a, ok in zip(names, mask.all(axis=0)) if ok}
+
+
+def test_a_tap_needs_room_for_the_hand_beside_the_object():
+    # o2 6 cm to o1's -x side (the right arm's hand side), level with it: no room for the right hand
+    ok = _applicable_at_start([("sprism_a", 0, 40), ("sprism_a", -7, 40)])
+    assert not {"tap(o1,right,10)", "tap(o1,right,20)"} & ok
+    assert {"tap(o1,left,10)", "push(o1,right,15)", "tap(o2,right,10)"} <= ok
+    assert "tap(o2,left,10)" not in ok  # o1 is on o2's +x side, the left hand's
+    # the neighbour further off (face 7 cm away), or overlapping by less than 2 cm across: room enough
+    for far in ([("sprism_a", 0, 40), ("sprism_a", -11.5, 40)], [("sprism_a", 0, 40), ("sprism_a", -7, 47)]):
+        assert "tap(o1,right,10)" in _applicable_at_start(far)
+    # a big prism's longer side counts (its footprint, not the small prism's)
+    assert "tap(o1,right,10)" not in _applicable_at_start([("sprism_a", 0, 40), ("bprism_a", -7, 49)])
+    assert "tap(o1,right,10)" in _applicable_at_start([("sprism_a", 0, 40), ("sprism_a", -7, 49)])
+
+
+def test_applicability_footprints_are_the_catalogues_mean_per_shape():
+    import re
+
+    from planning.domain import APPLICABILITY_DC
+    from relaff_drake.catalogue import CATALOGUE, SHAPES
+
+    facts = {m[0]: (float(m[1]), float(m[2])) for m in
+             re.findall(r"^footprint\((\w+), ([\d.]+), ([\d.]+)\)\.", APPLICABILITY_DC.read_text(), re.M)}
+    assert set(facts) == set(SHAPES)
+    for shape, (x, y) in facts.items():
+        sizes = [m.size_cm for m in CATALOGUE.values() if m.shape == shape]
+        assert (x, y) == pytest.approx((np.mean([s[0] for s in sizes]), np.mean([s[1] for s in sizes])))
