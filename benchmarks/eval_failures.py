@@ -1,0 +1,94 @@
+"""Why closed-loop episodes failed: a table per `relaff eval` result folder, from its episode records.
+
+    .venv/bin/python benchmarks/eval_failures.py eval/physics eval/physics_flat [...]
+
+For each folder (its episodes.jsonl; notes as the AffordanceStateEstimator writes them):
+- episodes, successes, and how the failures stopped (budget, a wrong "goal", no applicable action);
+- the steps whose stroke never happened or was cut short: not executed (the executor's IK refused),
+  stopped by the force trigger on the approach, cut short by the arm's reach; and how many failed
+  and successful episodes had at least one approach stop;
+- the effects the model did not predict (the estimator's "did not predict" notes), of the object
+  acted on and of the others, and of the others how many moved (> 1.5 cm in truth) while the model
+  says a non-interacting object stays put.
+Nothing is simulated; it reads the records only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import sys
+from collections import Counter
+from pathlib import Path
+
+UNPREDICTED = re.compile(r"^(o\w*): observed at .* which the model did not predict")
+MOVED_CM = 1.5
+
+
+def analyse(folder: Path) -> Counter:
+    c: Counter = Counter()
+    for line in (folder / "episodes.jsonl").read_text().splitlines():
+        e = json.loads(line)
+        c["episodes"] += 1
+        c["success"] += bool(e["success"])
+        if not e["success"]:
+            c[f"failed: {e.get('stop_reason')}"] += 1
+        steps = e.get("steps") or []
+        stopped_episode = False
+        for before, after in zip(steps, steps[1:]):
+            action = before.get("action")
+            if not action:
+                continue
+            main = action.split("(")[1].split(",")[0]
+            notes = after["belief"]["notes"]
+            c["actions"] += 1
+            c["not executed"] += any(n.startswith(f"{action} was not executed") for n in notes)
+            stop = any(n == f"{action}: the hand's force trigger stopped the approach" for n in notes)
+            c["stopped on the approach"] += stop
+            stopped_episode |= stop
+            c["cut short by reach"] += any(n.startswith(f"{action}: stroke cut short") for n in notes)
+            for n in notes:
+                m = UNPREDICTED.match(n)
+                if not m:
+                    continue
+                oid = m.group(1)
+                if oid == main:
+                    c["unpredicted: the object acted on"] += 1
+                else:
+                    t0, t1 = before["truth"][oid], after["truth"][oid]
+                    moved = math.hypot(t1[0] - t0[0], t1[1] - t0[1]) > MOVED_CM
+                    c["unpredicted: another object that moved" if moved else "unpredicted: another object, still"] += 1
+        if stopped_episode:
+            c["failed episodes with an approach stop" if not e["success"] else
+              "successful episodes with an approach stop"] += 1
+    return c
+
+
+ROWS = ["episodes", "success", "failed: budget", "failed: goal", "failed: no applicable action",
+        "failed: objects not seen", "actions", "not executed", "stopped on the approach", "cut short by reach",
+        "failed episodes with an approach stop", "successful episodes with an approach stop",
+        "unpredicted: the object acted on", "unpredicted: another object that moved",
+        "unpredicted: another object, still"]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("folders", nargs="+", type=Path, help="relaff eval result folders (with episodes.jsonl)")
+    args = ap.parse_args(argv)
+    for f in args.folders:
+        if not (f / "episodes.jsonl").is_file():
+            print(f"{f}: no episodes.jsonl (not a relaff eval result folder)", file=sys.stderr)
+            return 2
+    counts = [analyse(f) for f in args.folders]
+    print("| | " + " | ".join(str(f) for f in args.folders) + " |")
+    print("|---|" + "---|" * len(args.folders))
+    for row in ROWS:
+        if any(c[row] for c in counts) or row in ("episodes", "success"):
+            print(f"| {row} | " + " | ".join(str(c[row]) for c in counts) + " |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
