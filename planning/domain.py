@@ -157,8 +157,8 @@ class ActionSpaces:
     def _test(k, bits):
         if k is None:
             return np.zeros(np.shape(bits), bool)
-        out = (np.asarray(bits) >> np.uint64(k)) & np.uint64(1)
-        return out.astype(bool) if out.ndim else bool(out)
+        out = (np.asarray(bits) & np.uint64(1 << k)) != 0  # one op and a compare give the bool array
+        return out if out.ndim else bool(out)
 
     def builtin(self):
         """``reachable/6`` for the engines: the ActionSpaces itself (see ``prepared``): an object's
