@@ -6,7 +6,7 @@ WorldModel, the robot's model of the world that it shares with the state estimat
                                                                           +-------------------+ --> report  (LoopReport)
 
 Whenever a belief arrives that includes the effect of the last command (``belief.command_id``), the
-planner decides once: stop when the goal holds under the belief (the weighted majority of its
+planner decides once: stop when the goal holds under the belief (in GOAL_BELIEF = 80% of the weight of its
 particles) or the action budget is spent, else plan from the belief's particles and send the best
 action to the executor, on the object's believed pose. The planning horizon is d or the actions
 left in the budget, whichever is fewer: a plan that needs more actions than are left is worth no
@@ -52,8 +52,11 @@ from relaff_drake.scene import Scene, SceneObject
 
 DEFAULT_MAX_ACTIONS = 4
 UPDATE_PERIOD_S = 0.05
-# The goal "holds" for the robot when it holds in at least this share of the belief.
-GOAL_BELIEF = 0.5
+# The goal "holds" for the robot when it holds in at least this share of the belief. Below it, with
+# actions left, the robot goes on acting: in the physics evaluation 4 of the 7 episodes that stopped
+# at a goal belief in [0.5, 0.8) had not reached the goal (a relation at its border); at 0.8 two of
+# them then did and none of the others broke (docs/benchmarks.md, issue 7).
+GOAL_BELIEF = 0.8
 # The catalogue model the robot assumes for a shape when perception gives no model hint.
 SHAPE_DEFAULT_MODEL = {"sprism": "sprism_a", "bprism": "bprism_a", "lbar": "lbar"}
 # A blocked action's neighbourhood (centre to centre): where an object can be in its hand's way. The
