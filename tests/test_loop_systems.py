@@ -208,6 +208,21 @@ def test_planner_stops_on_goal_budget_and_no_applicable_action():
     assert report.reason == "no applicable action" and planner.GetOutputPort("done").Eval(ctx)[0] == 1.0
 
 
+def test_planner_goes_on_acting_while_the_goal_holds_in_less_than_goal_belief():
+    # o1 and o2 9.6 cm apart, seen with 1 cm sigma: near/2 (< 10 cm) holds in ~60% of the belief, a
+    # majority, but not enough to stop (GOAL_BELIEF)
+    from planning.planner_system import GOAL_BELIEF
+
+    w = world()
+    border = [obs("o1", 10, 35, sigma=1.0), obs("o2", 10, 44.6, sigma=1.0)]
+    belief = first_belief(w, border)
+    planner = AffordancePlanner(w, episodes=50)
+    ctx = planner_context(planner, belief)
+    Simulator(planner, ctx).AdvanceTo(0.01)
+    step = planner.GetOutputPort("report").Eval(ctx).steps[0]
+    assert 0.5 < step.goal_belief < GOAL_BELIEF and step.action is not None  # acts, does not stop
+
+
 def test_world_model_believed_scene_and_bad_goal():
     from relaff_drake.errors import UserError
 
