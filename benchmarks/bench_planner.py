@@ -73,16 +73,14 @@ def random_scene(n: int, seed: int):
 
 
 def first_action_count(scene) -> int:
-    """The applicable first actions as planning/applicability.dc counts them (reachability and
-    occlusion; two distances per arm and kind), computed directly to pick scenes quickly."""
-    from planning.domain import action_spaces
+    """The applicable first actions, as planning/applicability.dc derives them for the scene (whole
+    strokes in the IK action spaces, occlusion, room for the hand): the domain's own count."""
+    import numpy as np
 
-    spaces, k = action_spaces(), 0
-    for o in scene.objects:
-        if any(s.y < o.y and abs(s.x - o.x) < 10 for s in scene.objects if s is not o):
-            continue
-        k += 2 * sum(bool(spaces(arm, kind, o.x, o.y)) for arm, kind in spaces.tables)
-    return k
+    domain = build_domain(scene, load_goal(4), MODEL)
+    rng = np.random.default_rng(0)
+    _names, mask = domain.engine.applicable(domain.engine.prior(1, rng), "applicable(A):t", rng)
+    return int(mask.sum())
 
 
 def anchor_scene(n: int, k: int):
