@@ -141,7 +141,7 @@ class ActionSpaces:
 
     # reachable(Arm, Kind, D, Shape, X, Y) == test(Arm, Kind, D, Shape, prepare(X, Y)): the vectorised
     # engine computes prepare once per plan for the same X, Y registers (relaff_drake.dc.vectorized,
-    # Compiler.registered), so each action's test is a shift of bits already looked up
+    # Compiler.registered), so each action's test is a mask of bits already looked up
     prepared = (4, 5)
 
     def prepare(self, x, y) -> np.ndarray:
