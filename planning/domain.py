@@ -150,8 +150,17 @@ class ActionSpaces:
 
     def test(self, arm, kind, distance_cm, shape, bits):
         """Whether ``bits`` (from ``prepare``) say the action space of (arm, kind, distance, shape)
-        holds them; no such space (a two-arm tap, a distance or shape of none of the paper's) is empty."""
-        return self._test(self.bit.get((arm, kind, float(distance_cm), shape)), bits)
+        holds them; no such space (a two-arm tap, a distance or shape of none of the paper's) is empty.
+        The distance is a number or, per particle, an array (the engines pass either)."""
+        d = np.asarray(distance_cm, float)
+        if d.ndim == 0:
+            return self._test(self.bit.get((arm, kind, float(d), shape)), bits)
+        d, bits = np.broadcast_arrays(d, np.asarray(bits))
+        out = np.zeros(d.shape, bool)
+        for value in np.unique(d):
+            here = d == value
+            out[here] = self._test(self.bit.get((arm, kind, float(value), shape)), bits[here])
+        return out
 
     @staticmethod
     def _test(k, bits):
@@ -196,20 +205,22 @@ def action_spaces() -> ActionSpaces:
     return _SPACES
 
 
-def planning_registry(reachable=None) -> PredicateRegistry:
+def planning_registry(reachable=None, arities=(4, 6)) -> PredicateRegistry:
     """The default built-ins plus ``reachable/6`` (default: the shipped IK maps' ActionSpaces) and,
     with the shipped maps, ``reachable/4``.
 
     Args:
         reachable: a vectorised ``fn(arm, kind, distance_cm, shape, x, y) -> bool`` for reachable/6
             instead of the IK maps (tests, other robots).
+        arities: which of the two to register (a program defining one of them keeps its own).
     """
     reg = REGISTRY.copy()
     spaces = action_spaces() if reachable is None else None
-    reg.register("reachable", 6, reachable or spaces.builtin(),
-                 "reachable(Arm, Kind, D, Shape, X, Y): an object of Shape at table (X, Y) cm is in Arm's "
-                 "action space for Kind(D), the whole stroke")
-    if spaces is not None:
+    if 6 in arities:
+        reg.register("reachable", 6, reachable or spaces.builtin(),
+                     "reachable(Arm, Kind, D, Shape, X, Y): an object of Shape at table (X, Y) cm is in "
+                     "Arm's action space for Kind(D), the whole stroke")
+    if spaces is not None and 4 in arities:
         reg.register("reachable", 4, spaces.start_only,
                      "reachable(Arm, Kind, X, Y): an object at table (X, Y) cm is in Arm's action space for "
                      "the start of Kind (its shortest stroke, the sprism_a footprint)")

@@ -217,8 +217,8 @@ class _State:
     last_update_id: int = -1
     rng: np.random.Generator | None = None
     # Blocks of actions whose stroke never happened (no IK solution for the believed pose, or a
-    # force stop on the approach) or was cut short: their families are not chosen until the block is lifted (the
-    # object or a near neighbour moved in the belief; see Block).
+    # force stop on the approach) or was cut short: their families are not chosen until the block
+    # is lifted (the object or a near neighbour moved in the belief; see Block).
     blocked: tuple[Block, ...] = ()
 
     def __deepcopy__(self, memo):

@@ -92,3 +92,26 @@ def test_programs_without_reachable_do_not_import_planning(tmp_path):
             "print('planning' in sys.modules, 'planning.reachability' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
     assert out.stdout.strip().splitlines()[-1] == "False False"
+
+
+@pytest.mark.parametrize("engine", ["vectorized", "reference"])
+def test_a_program_defining_reachable_4_keeps_it_while_reachable_6_is_the_built_in(tmp_path, capsys, engine):
+    # p calls the program's own reachable/4 (never true); q, a clause of constants, the built-in /6
+    # (the reference prover passes the distance as an array)
+    (tmp_path / "p.dc").write_text("reachable(_, _, _, _) := fail.\np := reachable(right, tap, 0, 40).\n"
+                                   "q := reachable(right, tap, 10, sprism, 0, 40).\n")
+    for query, want in (("p", 0.0), ("q", 1.0)):
+        assert main(["query", str(tmp_path / "p.dc"), "--query", query, "--samples", "3", "--engine", engine,
+                     "--json"]) == 0
+        assert _json(capsys) == want
+
+
+def test_action_spaces_take_a_distance_per_particle():
+    import numpy as np
+
+    from planning.domain import action_spaces
+
+    spaces = action_spaces()
+    d = np.array([10.0, 20.0, 10.0, 20.0])
+    got = spaces("right", "tap", d, "sprism", np.zeros(4), np.full(4, 40.0))
+    assert got.tolist() == [True, False, True, False]

@@ -64,13 +64,13 @@ def registry_for(program, texts=()):
             bodies.extend(parse_term(text, "query"))
         except Exception:  # noqa: BLE001 -- a bad text is reported by the query itself
             continue
-    uses = any(isinstance(t, Struct) and t.functor == "reachable" and len(t.args) in (4, 6)
-               and len(t.args) not in defined for g in bodies for _k, t, _time, _n in walk(g))
+    uses = {len(t.args) for g in bodies for _k, t, _time, _n in walk(g)
+            if isinstance(t, Struct) and t.functor == "reachable" and len(t.args) in (4, 6)} - defined
     if not uses:
         return REGISTRY
     from planning.domain import planning_registry
 
-    return planning_registry()
+    return planning_registry(arities=tuple(sorted(uses)))
 
 
 def make_engine(program, kind: str, actions=(), registry=None):
