@@ -97,9 +97,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from tqdm import tqdm
-
-    from relaff_drake.evaluation.scenegen import GenerationSpec, generate_scene
+    from relaff_drake.evaluation.scenegen import GenerationSpec, generate_scenes
     from relaff_drake.scene import load_scene_list, save_scene_list
 
     spec = GenerationSpec(goals=_int_list(args.goals, "--goals"), objects=_int_list(args.objects, "--objects"),
@@ -109,10 +107,7 @@ def run(args) -> int:
         raise UserError(f"--solvable-p must be in (0, 1], got {args.solvable_p}")
     reach = load_arm_reach() if args.reachable or args.solvable else None
     solvable = load_solvable(spec, args.model, args.solvable_p) if args.solvable else None
-    cells = [(g, n, c) for g in spec.goals for n in spec.objects for c in range(spec.configs)]
-    # the order of generate_scenes; a bar because --solvable searches every candidate (~1-3 s each)
-    made = [generate_scene(g, n, c, spec, reach, solvable)
-            for g, n, c in tqdm(cells, desc="scenes", unit="scene", disable=solvable is None)]
+    made = generate_scenes(spec, reach, solvable, progress=solvable is not None)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     save_scene_list([s for s, _ in made], out)

@@ -207,10 +207,15 @@ def generate_scene(goal: int, n: int, index: int, spec: GenerationSpec,
 
 
 def generate_scenes(spec: GenerationSpec, reach: Callable[[SceneObject], bool] | None = None,
-                    solvable: Callable[[Scene], bool] | None = None) -> list[tuple[Scene, int]]:
-    """All scenes of ``spec`` (goal-major, then number of objects, then index) with their counts."""
+                    solvable: Callable[[Scene], bool] | None = None,
+                    progress: bool = False) -> list[tuple[Scene, int]]:
+    """All scenes of ``spec`` (goal-major, then number of objects, then index) with their counts.
+    ``progress``: a tqdm bar on stderr (worth it with ``solvable``, ~1-3 s a candidate)."""
+    from tqdm import tqdm
+
+    cells = [(g, n, c) for g in spec.goals for n in spec.objects for c in range(spec.configs)]
     return [generate_scene(g, n, c, spec, reach, solvable)
-            for g in spec.goals for n in spec.objects for c in range(spec.configs)]
+            for g, n, c in tqdm(cells, desc="scenes", unit="scene", disable=not progress)]
 
 
 def arm_reach(reachable: Callable[..., bool]) -> Callable[[SceneObject], bool]:
