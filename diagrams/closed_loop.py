@@ -31,7 +31,7 @@ import numpy as np
 
 from relaff_drake.errors import UserError
 from relaff_drake.evaluation.faults import Faults
-from relaff_drake.evaluation.records import PERCEPTIONS
+from relaff_drake.evaluation.records import PERCEPTIONS, PLANNERS
 from relaff_drake.observation import ObservedObject
 from relaff_drake.scene import Scene
 
@@ -76,7 +76,7 @@ class LoopOptions:
     max_actions: int = 4
     episodes: int = 1000
     horizon: int = 4
-    planner: str = "flat"
+    planner: str = PLANNERS[0]
     particles: int = 1000
     seed: int = 0
     model: str | None = None
@@ -548,7 +548,7 @@ def run_episode(scene: Scene, goal: int, options) -> dict:
                 if faults.friction_range else None)
     loop_options = LoopOptions(perception=options.perception, max_actions=options.max_actions, seed=options.seed,
                                model=getattr(options, "model", None),
-                               planner=getattr(options, "planner", "flat"),
+                               planner=getattr(options, "planner", PLANNERS[0]),
                                perception_noise_cm=faults.perception_noise_cm,
                                missed_detection=faults.missed_detection,
                                friction_factors=friction, action_noise_cm=faults.action_noise_cm)

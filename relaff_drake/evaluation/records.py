@@ -66,7 +66,7 @@ class EpisodeOptions:
     faults: Faults = field(default_factory=Faults)
     scene_index: int = 0
     model: str | None = None
-    planner: str = "flat"
+    planner: str = PLANNERS[0]
 
     def to_dict(self) -> dict:
         d = asdict(self)

@@ -69,7 +69,7 @@ class RunConfig:
     faults: Faults = field(default_factory=Faults)
     timeout_s: float | None = None
     model: str | None = None  # the affordance program; None: the loop's default
-    planner: str = "flat"  # the loop's planner: "flat" (Algorithm 1) or "search"
+    planner: str = PLANNERS[0]  # the loop's planner: "flat" (Algorithm 1) or "search"
 
     def __post_init__(self):
         if self.world not in WORLDS:
