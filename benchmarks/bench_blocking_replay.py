@@ -21,6 +21,7 @@ import argparse
 import json
 from pathlib import Path
 
+from diagrams.estimator_system import executed_note, force_stop_note, not_executed_note
 from planning.planner_system import Block
 from relaff_drake.actions import parse_action
 
@@ -40,8 +41,8 @@ class _Belief:
 
 
 def never_happened(action: str, notes: list[str]) -> bool:
-    return any(n.startswith(f"{action} was not executed") or n == f"{action}: the hand's force trigger "
-               "stopped the approach" for n in notes)
+    return (any(n.startswith(not_executed_note(action, "")) for n in notes)
+            or executed_note(action, force_stop_note("approach")) in notes)
 
 
 def replay(episode: dict) -> list[dict]:

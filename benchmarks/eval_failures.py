@@ -10,7 +10,8 @@ For each folder (its episodes.jsonl; notes as the AffordanceStateEstimator write
 - the effects the model did not predict (the estimator's "did not predict" notes), of the object
   acted on and of the others, and of the others how many moved (> 1.5 cm in truth) while the model
   says a non-interacting object stays put.
-Nothing is simulated; it reads the records only.
+Nothing is simulated; it reads the records only (their notes as diagrams/estimator_system.py
+writes them).
 """
 
 from __future__ import annotations
@@ -22,6 +23,9 @@ import re
 import sys
 from collections import Counter
 from pathlib import Path
+
+from diagrams.estimator_system import executed_note, force_stop_note, not_executed_note
+from planning.motor_skills import STROKE_CUT_SHORT
 
 UNPREDICTED = re.compile(r"^(o\w*): observed at .* which the model did not predict")
 MOVED_CM = 1.5
@@ -44,11 +48,11 @@ def analyse(folder: Path) -> Counter:
             main = action.split("(")[1].split(",")[0]
             notes = after["belief"]["notes"]
             c["actions"] += 1
-            c["not executed"] += any(n.startswith(f"{action} was not executed") for n in notes)
-            stop = any(n == f"{action}: the hand's force trigger stopped the approach" for n in notes)
+            c["not executed"] += any(n.startswith(not_executed_note(action, "")) for n in notes)
+            stop = executed_note(action, force_stop_note("approach")) in notes
             c["stopped on the approach"] += stop
             stopped_episode |= stop
-            c["cut short by reach"] += any(n.startswith(f"{action}: stroke cut short") for n in notes)
+            c["cut short by reach"] += executed_note(action, STROKE_CUT_SHORT) in notes
             for n in notes:
                 m = UNPREDICTED.match(n)
                 if not m:

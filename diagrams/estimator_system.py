@@ -36,6 +36,23 @@ SETTLE_S = 0.3
 FIRST_SIGHTING_TRIES = 4
 
 
+# The notes an action leaves in the belief (and so in episode records); readers of the records
+# (benchmarks/eval_failures.py, bench_blocking_replay.py) match them with these same functions.
+def not_executed_note(action, why: str) -> str:
+    """The executor could not start ``action`` (no IK solution): nothing moved."""
+    return f"{action} was not executed: {why}"
+
+
+def executed_note(action, note: str) -> str:
+    """What the executor said about an executed ``action`` (e.g. force_stop_note, a stroke cut short)."""
+    return f"{action}: {note}"
+
+
+def force_stop_note(phase: str) -> str:
+    """The force trigger stopped the hand in ``phase`` ("approach": the stroke never happened)."""
+    return f"the hand's force trigger stopped the {phase}"
+
+
 class ObjectsNotSeen(UserError):
     """Perception never saw some objects of the scene in the first snapshots, so no belief can start.
     The closed loop ends there (``run_loop``: reason "objects not seen"), it does not crash."""
@@ -133,13 +150,12 @@ class AffordanceStateEstimator(LeafSystem):
         rng = copy.deepcopy(st.rng)
         belief = pf.update(st.belief, action, observations, rng, command_id=command.command_id)
         if action is None:
-            belief = replace(belief, notes=belief.notes + (f"{command.action} was not executed: "
-                                                           f"{'; '.join(status.notes) or 'unreachable'}",))
+            belief = replace(belief, notes=belief.notes + (
+                not_executed_note(command.action, "; ".join(status.notes) or "unreachable"),))
         else:
             # what the executor said about an executed action (a force stop, a stroke cut short by the
             # arm's reach, the action-noise fault's perturbation) goes into the episode record
-            said = ((f"the hand's force trigger stopped the {status.stopped_by_force}",) if status.stopped_by_force
-                    else ()) + tuple(status.notes)
-            belief = replace(belief, notes=belief.notes + tuple(f"{command.action}: {n}" for n in said))
+            said = ((force_stop_note(status.stopped_by_force),) if status.stopped_by_force else ()) + tuple(status.notes)
+            belief = replace(belief, notes=belief.notes + tuple(executed_note(command.action, n) for n in said))
         return _State(belief, rng, None, st.snapshots + 1)
 
