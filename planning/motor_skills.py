@@ -3,8 +3,8 @@
 An action starts at the object's landmark point for its direction (the side point for a tap, the
 near point for a push), taken from what the robot *believes* about the object (``ObjectBelief``:
 table frame, cm, degrees). The hand's contact point is placed ``PRE_ACTION_GAP_CM`` before that
-point, then moves in a straight Cartesian line by the action's distance, releases and retreats
-home. Between home and the object the paddles travel above the boxes and come down over the
+point (further where the belief is uncertain: ``approach_gap_cm``), then moves in a straight
+Cartesian line to where the action's distance takes it from there, releases and retreats home. Between home and the object the paddles travel above the boxes and come down over the
 pre-action pose, checked by forward kinematics (they must not touch the object, a neighbour or the
 table before the stroke: a touch fires the force trigger). Joint targets come from Drake's
 ``InverseKinematics`` (SNOPT) on a robot-only plant, solved at knots along each path and joined by
@@ -34,6 +34,15 @@ from relaff_drake.scene import footprint_corners
 # the landmark point the pre-action pose puts it (the paper's "pre-action position next to the object").
 CONTACT_HEIGHT_M = 0.05
 PRE_ACTION_GAP_CM = 2.0
+# Where the believed position is uncertain the hand keeps further off, so that it does not come down
+# on the object: the gap is at least APPROACH_SIGMAS standard deviations of the believed face (along
+# the stroke) plus APPROACH_MARGIN_CM. In the fault evaluation (perception noise 1 cm, belief sigma
+# about 0.9 cm) the force trigger stopped 21 of the 39 approaches whose believed face lay more than
+# 1 cm beyond the true one, and 13 of the 211 within 0.5 cm: about 1.3 cm of the 2 cm gap is slack.
+# With the clean stereo belief (sigma 0.26 cm on average) the gap stays 2 cm. The stroke grows by
+# as much as the gap, so that it ends where it would have (the effect the model learned).
+APPROACH_SIGMAS = 2.5
+APPROACH_MARGIN_CM = 0.7
 # The hand comes down onto the pre-action pose from up to this far above and behind it; after the
 # stroke it releases (backs off) and lifts before going home.
 APPROACH_LIFT_M = 0.14
@@ -115,6 +124,15 @@ class ObjectBelief:
     y: float
     yaw_deg: float
     size_cm: tuple[float, float, float]
+    std_cm: tuple[float, float] = (0.0, 0.0)  # standard deviation of the believed x and y
+
+
+def approach_gap_cm(action_dir: tuple[float, float], belief: ObjectBelief) -> float:
+    """How far before the landmark point the hand comes down (cm): PRE_ACTION_GAP_CM, or more where
+    the belief is uncertain along the stroke (see APPROACH_SIGMAS)."""
+    u = np.array(action_dir, dtype=float)
+    sigma = float(np.hypot(u[0] * belief.std_cm[0], u[1] * belief.std_cm[1]))
+    return max(PRE_ACTION_GAP_CM, APPROACH_MARGIN_CM + APPROACH_SIGMAS * sigma)
 
 
 @dataclass(frozen=True)
@@ -177,16 +195,18 @@ def hand_strokes(action: Action, belief: ObjectBelief) -> list[HandStroke]:
 
     Args:
         action: tap/push with arm and distance (cm).
-        belief: the object's believed centre, yaw and size (table frame, cm).
+        belief: the object's believed centre, yaw, size and uncertainty (table frame, cm).
     Returns:
-        One HandStroke per arm used (left first for the two-arm push).
+        One HandStroke per arm used (left first for the two-arm push). The stroke starts
+        approach_gap_cm before the landmark point and ends where it would from PRE_ACTION_GAP_CM.
     """
     u = action.direction  # table frame unit vector
     lm = landmark_cm(u, belief)
-    start = lm - np.array(u) * PRE_ACTION_GAP_CM
+    gap = approach_gap_cm(u, belief)
+    start = lm - np.array(u) * gap
     d_W = table_to_world_vector(u[0], u[1])
     d_W = d_W / np.linalg.norm(d_W)
-    D = action.distance_cm / 100.0
+    D = (action.distance_cm + gap - PRE_ACTION_GAP_CM) / 100.0
     if action.arm != "both":
         return [HandStroke(action.arm, action.kind, table_to_world_point(start[0], start[1], CONTACT_HEIGHT_M * 100),
                            d_W, D)]

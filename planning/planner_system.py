@@ -229,12 +229,14 @@ class _State:
 
 
 def object_belief(belief: Belief, scene: Scene, object_id: str) -> ObjectBelief:
-    """What the executor acts on: the believed centre, the last perceived yaw and the model's size."""
+    """What the executor acts on: the believed centre and its uncertainty, the last perceived yaw and
+    the model's size."""
     est = belief.objects[object_id]
     obs = est.last_observation
     model = obs.model if obs is not None and obs.model in CATALOGUE else scene.object(object_id).model
     yaw = obs.yaw_deg if obs is not None and obs.yaw_deg is not None else scene.object(object_id).yaw_deg
-    return ObjectBelief(est.mean[0], est.mean[1], float(yaw), CATALOGUE[model].size_cm)
+    std = (float(np.sqrt(est.cov[0, 0])), float(np.sqrt(est.cov[1, 1])))
+    return ObjectBelief(est.mean[0], est.mean[1], float(yaw), CATALOGUE[model].size_cm, std)
 
 
 class AffordancePlanner(LeafSystem):

@@ -41,6 +41,25 @@ def test_hand_strokes_follow_the_papers_directions():
     np.testing.assert_allclose(s.start_W[:2] * 100, [-5, 40 - 4 - M.PRE_ACTION_GAP_CM])
 
 
+def test_uncertain_belief_moves_the_start_back_not_the_end():
+    sure = M.ObjectBelief(5.0, 40.0, 0.0, SPRISM, (0.2, 0.2))
+    unsure = M.ObjectBelief(5.0, 40.0, 0.0, SPRISM, (1.2, 0.2))  # uncertain along x only
+    for text in ("tap(o1,right,10)", "push(o1,both,25)"):
+        action = parse_action(text)
+        for a, b in zip(M.hand_strokes(action, M.ObjectBelief(5.0, 40.0, 0.0, SPRISM)), M.hand_strokes(action, sure)):
+            np.testing.assert_allclose(b.start_W, a.start_W)  # a sure belief keeps the 2 cm gap
+            assert b.distance_m == pytest.approx(a.distance_m)
+    tap = parse_action("tap(o1,right,10)")
+    (a,), (b,) = M.hand_strokes(tap, sure), M.hand_strokes(tap, unsure)
+    gap = M.APPROACH_MARGIN_CM + M.APPROACH_SIGMAS * 1.2
+    assert M.approach_gap_cm(tap.direction, unsure) == pytest.approx(gap)
+    np.testing.assert_allclose((b.start_W - a.start_W) * 100, [gap - M.PRE_ACTION_GAP_CM, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(b.end_W, a.end_W, atol=1e-12)  # the stroke ends where it would have
+    (p,) = M.hand_strokes(parse_action("push(o1,left,15)"), unsure)  # a push runs along y: sure there
+    (q,) = M.hand_strokes(parse_action("push(o1,left,15)"), sure)
+    np.testing.assert_allclose(p.start_W, q.start_W)
+
+
 def test_two_arm_push_spaces_hands_by_the_object_size():
     bar = M.ObjectBelief(0.0, 40.0, 0.0, (27.0, 6.0, 5.0))
     left, right = M.hand_strokes(parse_action("push(o1,both,15)"), bar)
