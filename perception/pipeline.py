@@ -48,6 +48,12 @@ SIBLING_ITERATIONS = 3      # LM steps for the second model of a shape, from the
 POOR_FIT_SIGMA_OF_HEIGHT = 0.5
 AMBIGUOUS_COST_PX = 0.1     # rival fits this close in cost explain the outline as well as the best
 MIN_SIGMA_CM = 0.25         # the fit's own covariance ignores model and pixel-grid errors
+# An occluded object's sigma is the fit's times this. Its centre is as good as a clean one's (the
+# physics evaluation: 635 occluded detections, median error 0.02 cm, p95 0.11 cm) except for a 1%
+# tail of 2-4 cm that no Gaussian width covers; the earlier factor of 3 (0.75 cm) bought nothing
+# for that tail and let the filter's prediction pull beliefs off good sightings (replaying the 120
+# physics episodes' estimator: beliefs more than 1 cm off 50 with 3, 22 with 1.5, 22 with 1).
+OCCLUDED_SIGMA_FACTOR = 1.5
 MAX_SIGMA_CM = 50.0         # "anywhere on the table": a degenerate fit says no more than that
 
 
@@ -273,7 +279,7 @@ class StereoPerceiver:
 
         sigma = float(np.sqrt(np.max(np.linalg.eigvalsh(fit.cov_xy_cm2))))
         sigma = min(max(sigma, MIN_SIGMA_CM) if np.isfinite(sigma) else MAX_SIGMA_CM, MAX_SIGMA_CM)
-        for flag, factor in ((obs.FLAG_OCCLUDED, 3.0), (obs.FLAG_BORDER, 4.0), (obs.FLAG_ONE_EYE, 2.0),
+        for flag, factor in ((obs.FLAG_OCCLUDED, OCCLUDED_SIGMA_FACTOR), (obs.FLAG_BORDER, 4.0), (obs.FLAG_ONE_EYE, 2.0),
                              (obs.FLAG_MERGED, 10.0), (obs.FLAG_POOR_FIT, 3.0)):
             if flag in flags:
                 sigma = min(sigma * factor, MAX_SIGMA_CM)
