@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -280,6 +280,9 @@ class Segment:
 # object moves less than the action says. Exploration leaves such rows out of the action space; the
 # closed loop does not try the action again until the object's surroundings change.
 STROKE_CUT_SHORT = "stroke cut short: the hand left the arm's reach"
+# The plan's note when the wider gap of an uncertain belief (approach_gap_cm) put the pre-action
+# pose out of reach and the nominal PRE_ACTION_GAP_CM was used.
+NOMINAL_GAP = "the uncertain belief's wider gap was out of reach: the nominal gap was used"
 
 
 @dataclass
@@ -485,6 +488,16 @@ class MotorSkills:
             return None
         return sol
 
+    def _solve_starts(self, strokes: list[HandStroke], q: np.ndarray) -> tuple[np.ndarray, HandStroke | None]:
+        """The pre-action posture of every stroke's hand in turn from q, and the first stroke whose
+        pre-action pose has no IK solution (None: all have one)."""
+        for s in strokes:
+            sol = self._solve_start(s, q)
+            if sol is None:
+                return q, s
+            q = sol
+        return q, None
+
     def _solve_start(self, s: HandStroke, q: np.ndarray) -> np.ndarray | None:
         """IK for a stroke's pre-action pose, in the finger mode that also reaches the stroke's end.
 
@@ -573,21 +586,29 @@ class MotorSkills:
         Raises:
             ActionUnreachable: the pre-action pose or the stroke's start has no IK solution.
         """
-        strokes = hand_strokes(action, belief) if strokes is None else strokes
         q_now = np.asarray(q_now, dtype=float)
         segments: list[Segment] = []
         notes: list[str] = []
 
-        # Pre-action pose first: if it is unreachable nothing moves.
-        q_pre = q_now.copy()
-        for s in strokes:
-            sol = self._solve_start(s, q_pre)
-            if sol is None:
-                raise ActionUnreachable(
-                    f"{action}: object {action.obj!r} is outside the {s.arm} arm's action space for "
-                    f"{action.kind} (no IK solution for the pre-action pose at table "
-                    f"({_table_cm(s.start_W)}) cm)")
-            q_pre = sol
+        # Pre-action pose first: if it is unreachable nothing moves. The wider gap an uncertain
+        # belief asks for may start the hand beyond the arm's reach (the action spaces are mapped
+        # for PRE_ACTION_GAP_CM): then the nominal gap is tried, and the plan says so.
+        if strokes is None:
+            strokes = hand_strokes(action, belief)
+            q_pre, failed = self._solve_starts(strokes, q_now)
+            if failed is not None and belief.std_cm != (0.0, 0.0):
+                nominal = hand_strokes(action, replace(belief, std_cm=(0.0, 0.0)))
+                q_nominal, failed_nominal = self._solve_starts(nominal, q_now)
+                if failed_nominal is None:
+                    strokes, q_pre, failed = nominal, q_nominal, None
+                    notes.append(NOMINAL_GAP)
+        else:
+            q_pre, failed = self._solve_starts(strokes, q_now)
+        if failed is not None:
+            raise ActionUnreachable(
+                f"{action}: object {action.obj!r} is outside the {failed.arm} arm's action space for "
+                f"{action.kind} (no IK solution for the pre-action pose at table "
+                f"({_table_cm(failed.start_W)}) cm)")
         # The approach comes from above (a joint-space move from home swept the paddle through boxes
         # and the table: issue 7). From q_pre backwards: the descent (the action's face kept, as far
         # up as the arm reaches in the pre-action pose's posture branch, at most APPROACH_LIFT_M,
@@ -607,7 +628,7 @@ class MotorSkills:
         segments.append(_joined("approach", True, [over, _reversed(climb), _reversed(descent)]))
         q = segments[-1].knots[-1]
 
-        D = action.distance_cm / 100.0
+        D = max(s.distance_m for s in strokes)  # the stroke's speed whatever its gap
         stroke, short = self._line(strokes, {s.arm: s.start_W for s in strokes},
                                    {s.arm: s.end_W for s in strokes}, q,
                                    max(MIN_SEGMENT_S, 1.5 * D / STROKE_SPEED_M_S), "stroke",

@@ -60,6 +60,19 @@ def test_uncertain_belief_moves_the_start_back_not_the_end():
     np.testing.assert_allclose(p.start_W, q.start_W)
 
 
+def test_a_wider_gap_out_of_reach_falls_back_to_the_nominal_gap(skills):
+    # Near the robot a push's start 5.7 cm before the face (sigma 2 cm along y) is out of reach, the
+    # nominal 2 cm one is not.
+    action = parse_action("push(o1,right,15)")
+    unsure = M.ObjectBelief(-10.0, 25.0, 0.0, SPRISM, (0.2, 2.0))
+    assert skills._solve_starts(M.hand_strokes(action, unsure), skills.q_home)[1] is not None
+    plan = skills.plan(action, unsure, skills.q_home)
+    assert M.NOMINAL_GAP in plan.notes
+    (nominal,) = M.hand_strokes(action, M.ObjectBelief(-10.0, 25.0, 0.0, SPRISM))
+    q = plan.segments[1].knots[0]  # the stroke starts at the nominal pre-action pose
+    np.testing.assert_allclose(skills.ik.contact_point_W("right", "push", q), nominal.start_W, atol=M.POSITION_TOL_M)
+
+
 def test_two_arm_push_spaces_hands_by_the_object_size():
     bar = M.ObjectBelief(0.0, 40.0, 0.0, (27.0, 6.0, 5.0))
     left, right = M.hand_strokes(parse_action("push(o1,both,15)"), bar)
