@@ -232,3 +232,28 @@ def test_near_push_is_not_stopped_and_moves_its_object():
     dx, dy = out.displacement("o2")
     assert 10.0 < dy < 18.0
     assert np.hypot(*out.displacement("o1")) < 0.5  # the neighbour is left alone
+
+
+def test_applicability_paddle_spans_match_the_pushing_hands(skills):
+    # planning/applicability.dc's paddle_span/3 facts (the level paddle's reach across a push, from
+    # the object's centre in table x) against forward kinematics of the planned stroke's start.
+    import re
+
+    from planning.domain import APPLICABILITY_DC
+    from relaff_drake.frames import world_to_table_point
+
+    facts = {m[0]: (float(m[1]), float(m[2])) for m in
+             re.findall(r"^paddle_span\((\w+), (-?[\d.]+), (-?[\d.]+)\)\.", APPLICABILITY_DC.read_text(), re.M)}
+    assert set(facts) == {"left", "right", "both"}
+    for x, y in ((-15.0, 35.0), (0.0, 40.0), (15.0, 35.0)):
+        belief = M.ObjectBelief(x, y, 0.0, SPRISM)
+        for arm, (lo, hi) in facts.items():
+            action = parse_action(f"push(o1,{arm},15)")
+            q = skills.plan(action, belief, skills.q_home).segments[1].knots[0]
+            skills.ik.plant.SetPositions(skills.ik.context, q)
+            xs = []
+            for s in M.hand_strokes(action, belief):
+                X_WH = skills.ik.plant.CalcRelativeTransform(skills.ik.context, skills.ik.plant.world_frame(),
+                                                             skills.ik.hand_frame[s.arm])
+                xs += [world_to_table_point(p)[0] - x for p in X_WH.multiply(M.PADDLE_POINTS_H.T).T]
+            assert min(xs) == pytest.approx(lo, abs=1.0) and max(xs) == pytest.approx(hi, abs=1.0), (arm, x, y)

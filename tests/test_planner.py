@@ -268,7 +268,7 @@ def test_a_tap_needs_room_for_the_hand_beside_the_object():
     # o2 6 cm to o1's -x side (the right arm's hand side), level with it: no room for the right hand
     ok = _applicable_at_start([("sprism_a", 0, 40), ("sprism_a", -7, 40)])
     assert not {"tap(o1,right,10)", "tap(o1,right,20)"} & ok
-    assert {"tap(o1,left,10)", "push(o1,right,15)", "tap(o2,right,10)"} <= ok
+    assert {"tap(o1,left,10)", "push(o1,left,15)", "tap(o2,right,10)"} <= ok
     assert "tap(o2,left,10)" not in ok  # o1 is on o2's +x side, the left hand's
     # the neighbour further off (face 7 cm away), or overlapping by less than 2 cm across: room enough
     for far in ([("sprism_a", 0, 40), ("sprism_a", -11.5, 40)], [("sprism_a", 0, 40), ("sprism_a", -7, 47)]):
@@ -276,6 +276,21 @@ def test_a_tap_needs_room_for_the_hand_beside_the_object():
     # a big prism's longer side counts (its footprint, not the small prism's)
     assert "tap(o1,right,10)" not in _applicable_at_start([("sprism_a", 0, 40), ("bprism_a", -7, 49)])
     assert "tap(o1,right,10)" in _applicable_at_start([("sprism_a", 0, 40), ("sprism_a", -7, 49)])
+
+
+def test_a_push_needs_room_for_the_paddle_beside_the_object():
+    # o2 beside o1 on its -x side, where the right arm's paddle reaches (x in [-11, 3] of o1's centre)
+    ok = _applicable_at_start([("sprism_a", 0, 40), ("sprism_a", -7, 40)])
+    assert not {"push(o1,right,15)", "push(o1,right,25)", "push(o1,both,15)", "push(o1,both,25)"} & ok
+    assert {"push(o1,left,15)", "push(o1,left,25)"} <= ok  # the left paddle reaches only 3 cm to -x
+    # behind o1, in its shadow: the model's secondary clauses say what happens, the push is applicable
+    assert {"push(o1,right,15)", "push(o1,both,25)"} <= _applicable_at_start([("sprism_a", 0, 40), ("sprism_a", 0, 52)])
+    # beside but beyond the end of the hand's travel: applicable; within a 25 cm push's travel: not
+    ok = _applicable_at_start([("sprism_a", 0, 40), ("sprism_a", -7, 57)])
+    assert "push(o1,right,15)" in ok and "push(o1,right,25)" not in ok
+    assert "push(o1,right,25)" in _applicable_at_start([("sprism_a", 0, 40), ("sprism_a", -7, 66)])
+    # a long bar's paddle lies within its own shadow: a neighbour beside the bar is not swept
+    assert "push(o1,right,15)" in _applicable_at_start([("lbar", 0, 40), ("sprism_a", -18, 40)])
 
 
 def test_applicability_footprints_are_the_catalogues_mean_per_shape():

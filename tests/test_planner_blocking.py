@@ -32,9 +32,9 @@ def obs(oid, x, y):
     return ObservedObject(oid, "sprism", x, y, 0.0, 11.3, sigma_cm=0.3, model="sprism_a")
 
 
-# o2 with a neighbour o1 12 cm to its left (x +) and a far object o3 (32 cm away); none occludes
-# another (no object in front of another within 10 cm in x).
-O1, O2, O3 = (12.0, 40.0), (0.0, 40.0), (-25.0, 60.0)
+# o2 with a neighbour o1 17.5 cm to its left (x +, beyond the pushing paddles' reach) and a far
+# object o3 (32 cm away); none occludes another (no object in front of another within 10 cm in x).
+O1, O2, O3 = (17.5, 40.0), (0.0, 40.0), (-25.0, 60.0)
 
 
 def scene(o1=O1, o2=O2, o3=O3):
@@ -101,11 +101,11 @@ def test_an_approach_stop_blocks_the_family_until_o2_or_a_neighbour_moves(world)
     s2 = loop.report(ExecutionStatus(loop.command_id, "done"), scene(o3=(-25.0, 72.0)), seed=1)
     assert taps(s2, "o2", "left") == [] and s2.blocked == ("tap(o2,left,20)",)
     # the belief's own drift (well under MOVED_CM) changes nothing either
-    s3 = loop.report(ExecutionStatus(loop.command_id, "done"), scene(o1=(12.5, 40.3), o3=(-25.0, 72.0)), seed=2)
+    s3 = loop.report(ExecutionStatus(loop.command_id, "done"), scene(o1=(18.0, 40.3), o3=(-25.0, 72.0)), seed=2)
     assert taps(s3, "o2", "left") == []
 
     # the near neighbour o1 moved by 3 cm: the hand's way may be clear now
-    s4 = loop.report(ExecutionStatus(loop.command_id, "done"), scene(o1=(15.0, 40.0), o3=(-25.0, 72.0)), seed=3)
+    s4 = loop.report(ExecutionStatus(loop.command_id, "done"), scene(o1=(20.5, 40.0), o3=(-25.0, 72.0)), seed=3)
     assert sorted(taps(s4, "o2", "left")) == ["tap(o2,left,10)", "tap(o2,left,20)"] and s4.blocked == ()
 
 
