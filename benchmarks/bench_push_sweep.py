@@ -1,14 +1,13 @@
-"""Which recorded pushes the applicability rules leave out, and whether those moved a neighbour the
-model did not predict.
+"""Which recorded pushes the applicability's sweeps/1 flags (the paddle would sweep a neighbour),
+and whether those moved a neighbour the model did not predict.
 
     .venv/bin/python benchmarks/bench_push_sweep.py eval/physics [eval/physics_flat ...]
 
 Offline, no physics: for every push of the folders' episode records (episodes.jsonl, scenes.json)
-it asks planning/applicability.dc, on the believed centres the planner had when it chose the push,
-whether the push is applicable (every action space open: reachability is not what is measured
-here), and reads from the next step's estimator notes whether another object then moved (> 1.5 cm
-in truth) where the model did not predict it. A run made before a rule existed shows what the rule
-would have left out; the table counts pushes by (left out, kept) x (moved a neighbour, did not).
+it asks planning/applicability.dc (sweeps(A):t, Domain.sweeping), on the believed centres the
+planner had when it chose the push, whether the push sweeps a neighbour, and reads from the next
+step's estimator notes whether another object then moved (> 1.5 cm in truth) where the model did
+not predict it. The table counts pushes by (flagged, not) x (moved a neighbour, did not).
 """
 
 from __future__ import annotations
@@ -36,27 +35,27 @@ def everywhere(*args):
     return np.ones(np.shape(args[-1]), bool)
 
 
-class Applicability:
-    """The default applicability on believed centres, one domain per (goal, objects) met."""
+class Sweeps:
+    """The default applicability's sweeps/1 on believed centres, one domain per (goal, objects) met."""
 
     def __init__(self):
         self._domains: dict = {}
         self._rng = np.random.default_rng(0)
 
-    def applicable(self, scene: Scene, goal: int, centres: dict[str, tuple[float, float]]) -> set[str]:
+    def sweeping(self, scene: Scene, goal: int, centres: dict[str, tuple[float, float]]) -> set[str]:
         key = (goal, tuple((o.id, o.model) for o in scene.objects))
         if key not in self._domains:
             self._domains[key] = build_domain(scene, load_goal(goal), reachable=everywhere)
-        engine = self._domains[key].engine
+        domain = self._domains[key]
+        engine = domain.engine
         ps = engine.prior(1, self._rng)
         for oid, (x, y) in centres.items():
             for axis, v in (("coordX", x), ("coordY", y)):
                 ps.value[engine.state_index[("c", parse_single(f"{axis}({oid})"))], 0] = v
-        names, mask = engine.applicable(ps, "applicable(A):t", self._rng)
-        return {a for a, ok in zip(names, mask[0]) if ok}
+        return {a for a, s in zip(domain.actions, domain.sweeping(ps, self._rng)) if s}
 
 
-def analyse(folder: Path, rules: Applicability) -> Counter:
+def analyse(folder: Path, rules: Sweeps) -> Counter:
     scenes = load_scene_list(folder / "scenes.json")
     c: Counter = Counter()
     for line in (folder / "episodes.jsonl").read_text().splitlines():
@@ -70,14 +69,14 @@ def analyse(folder: Path, rules: Applicability) -> Counter:
             centres = {o["id"]: (o["x"], o["y"]) for o in before["belief"]["objects"]}
             believed = Scene(tuple(SceneObject(o.id, o.model, *centres[o.id], 0.0, o.color)
                                    for o in scene.objects))
-            kept = action in rules.applicable(believed, scene.goal, centres)
+            flagged = action in rules.sweeping(believed, scene.goal, centres)
             moved = False
             for note in after["belief"]["notes"]:
                 m = UNPREDICTED.match(note)
                 if m and m.group(1) != main:
                     t0, t1 = before["truth"][m.group(1)], after["truth"][m.group(1)]
                     moved |= math.hypot(t1[0] - t0[0], t1[1] - t0[1]) > MOVED_CM
-            c[("kept" if kept else "left out", "moved a neighbour" if moved else "did not")] += 1
+            c[("flagged" if flagged else "not", "moved a neighbour" if moved else "did not")] += 1
     return c
 
 
@@ -85,17 +84,17 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("folders", nargs="+", type=Path, help="`relaff eval` result folders")
     args = ap.parse_args(argv)
-    rules = Applicability()
+    rules = Sweeps()
     total: Counter = Counter()
-    print("| folder | pushes | left out: moved a neighbour | left out: did not | kept: moved a neighbour | kept: did not |")
+    print("| folder | pushes | flagged: moved a neighbour | flagged: did not | not flagged: moved a neighbour | not flagged: did not |")
     print("|---|---|---|---|---|---|")
     for folder in args.folders:
         c = analyse(folder, rules)
         total += c
-        cells = [c[(k, m)] for k in ("left out", "kept") for m in ("moved a neighbour", "did not")]
+        cells = [c[(k, m)] for k in ("flagged", "not") for m in ("moved a neighbour", "did not")]
         print(f"| {folder} | {sum(cells)} | " + " | ".join(str(v) for v in cells) + " |")
     if len(args.folders) > 1:
-        cells = [total[(k, m)] for k in ("left out", "kept") for m in ("moved a neighbour", "did not")]
+        cells = [total[(k, m)] for k in ("flagged", "not") for m in ("moved a neighbour", "did not")]
         print(f"| all | {sum(cells)} | " + " | ".join(str(v) for v in cells) + " |")
     return 0
 

@@ -34,6 +34,9 @@ APPLICABILITY_DC = Path(__file__).resolve().parent / "applicability.dc"
 RELATIONS_DC = Path(__file__).resolve().parent / "goals" / "relations.dc"
 APPLICABLE = "applicable(A):t"
 GOAL = "goal:t"
+# The actions the planners are wary of (planning/applicability.dc: a push whose paddle would sweep a
+# neighbour). A program without sweeps/1 clauses has none.
+SWEEPS = "sweeps(A):t"
 # Object centres are looked up on this grid (cm) of precomputed action spaces: one index per particle
 # instead of one per stroke sample. The IK maps themselves are on a 2 cm grid.
 REACH_GRID_CM = 0.5
@@ -52,6 +55,7 @@ class Domain:
             indices in ``engine.actions`` are ``action_index``.
         action_terms, goal_query, applicable_pattern: the same, parsed once (parsing a query costs
             more than running it).
+        sweeps_pattern: ``SWEEPS`` parsed, or None when the program has no sweeps/1 clause.
     """
 
     scene: Scene
@@ -63,6 +67,15 @@ class Domain:
     action_terms: list = field(default_factory=list)
     goal_query: tuple = ()
     applicable_pattern: object = None
+    sweeps_pattern: object = None
+
+    def sweeping(self, ps, rng) -> np.ndarray:
+        """(n_actions,) bool: which of ``actions`` sweep a neighbour in at least half of the
+        particles ``ps`` (by weight); all False without sweeps/1 clauses."""
+        if self.sweeps_pattern is None:
+            return np.zeros(len(self.actions), bool)
+        _names, m = self.engine.applicable(ps, self.sweeps_pattern, rng, actions=self.action_terms)
+        return ps.weights() @ m >= 0.5
 
 
 class ActionSpaces:
@@ -274,5 +287,7 @@ def build_domain(scene: Scene, goal: Goal, model: str | Path | None = None,
     if not any(c.key == ("applicable", 1) and c.time == "t" for c in program.clauses):
         raise UserError("the program defines no applicable(A):t clause (planning/applicability.dc does)")
     index = np.array([engine.action_index(a) for a in names], dtype=np.intp)
+    sweeps = any(c.key == ("sweeps", 1) and c.time == "t" for c in program.clauses)
     return Domain(scene, goal, program, engine, names, index, [engine.actions[i] for i in index],
-                  parse_term(GOAL, "goal"), parse_single(APPLICABLE, "pattern"))
+                  parse_term(GOAL, "goal"), parse_single(APPLICABLE, "pattern"),
+                  parse_single(SWEEPS, "pattern") if sweeps else None)

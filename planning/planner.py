@@ -39,6 +39,12 @@ DEFAULT_HORIZON = 4
 # planning/sequence_search.py (Q from each first action's best continuation, not a random one).
 # The names are the harness's (relaff_drake/evaluation/records.py), so the CLI and the loops agree.
 DEFAULT_PLANNER = PLANNERS[0]
+# A first action that sweeps a neighbour (Domain.sweeping: planning/applicability.dc's sweeps/1)
+# counts this much worse when the best is chosen, its Q being what the model predicts: the model
+# does not know where the neighbour goes, and in physics 70 of 102 such pushes moved one where it
+# did not predict (a replan, often an action more). Half an action: an alternative that is as good
+# or nearly is taken, a sweep that saves a whole action is not given up.
+SWEEP_PENALTY = 0.5
 
 
 @dataclass
@@ -47,8 +53,9 @@ class PlanResult:
 
     Attributes:
         q: first action -> Q estimate (in the domain's action order).
-        best: the argmax; among equal Q the one with the higher p_goal, then the first in action order;
-            None without applicable actions.
+        best: the argmax of Q, less SWEEP_PENALTY for a first action in ``sweeping``; among equal
+            values the one with the higher p_goal, then the first in action order; None without
+            applicable actions.
         p_goal: P(goal holds within the horizon | best first action, then the uniform default policy);
             None without applicable actions. The closed loop replans after every action, so it
             usually does better than this.
@@ -60,6 +67,7 @@ class PlanResult:
         episodes, horizon: N_e and d (for the open-loop search: samples per sequence and d).
         plan: the whole sequence the best first action starts, when the planner has one (the
             open-loop search of planning/sequence_search.py); () for Algorithm 1.
+        sweeping: the first actions that would sweep a neighbour (Domain.sweeping).
     """
 
     q: dict[str, float]
@@ -72,6 +80,7 @@ class PlanResult:
     episodes: int = DEFAULT_EPISODES
     horizon: int = DEFAULT_HORIZON
     plan: tuple[str, ...] = ()
+    sweeping: tuple[str, ...] = ()
 
     def to_json(self) -> dict:
         """The CLI's JSON: {"q": {...}, "best": ..., "p_goal": ..., "seconds": ...}."""
@@ -102,6 +111,12 @@ def uniform_choice(mask: np.ndarray, rng: np.random.Generator, counts: np.ndarra
 def start_particles(domain: Domain, start: ParticleSet | None, rng: np.random.Generator) -> ParticleSet:
     """The start state as particles: the scene's (one particle) or a belief's."""
     return domain.engine.prior(1, rng) if start is None else start
+
+
+def sweep_penalties(domain: Domain, ps0: ParticleSet, rng) -> np.ndarray:
+    """(n_actions,) what each first action's Q loses when the best is chosen (SWEEP_PENALTY for one
+    that sweeps a neighbour in the start state, else 0)."""
+    return SWEEP_PENALTY * domain.sweeping(ps0, rng)
 
 
 def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DEFAULT_EPISODES,
@@ -139,6 +154,7 @@ def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DE
     if first.size == 0:
         return PlanResult({}, None, None, goal_holds=goal_holds, seconds=time.perf_counter() - t0,
                           episodes=episodes, horizon=horizon)
+    penalty = sweep_penalties(domain, ps0, rng)[first]
 
     n = first.size * episodes
     src = np.zeros(n, np.intp) if ps0.n == 1 else rng.choice(ps0.n, size=n, p=w0)
@@ -159,7 +175,7 @@ def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DE
         ret[live] -= 1.0  # acting in a state where the goal does not hold
         if t == horizon - 1 and not p_goal_all:
             # every reward is in, Q is final: only the best first actions' episodes go on (p_goal)
-            qs = ret.reshape(first.size, episodes).mean(axis=1)
+            qs = ret.reshape(first.size, episodes).mean(axis=1) - penalty
             best_rows = np.flatnonzero(qs >= qs.max() - 1e-9)
             ps, live = _keep(ps, live, np.isin(live // episodes, best_rows))
             if live.size == 0:
@@ -184,11 +200,15 @@ def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DE
     ses = ret.std(axis=1, ddof=1) / np.sqrt(episodes) if episodes > 1 else np.full(first.size, np.nan)
     names = [domain.actions[c] for c in first]
     q = dict(zip(names, qs.tolist()))
-    complete = np.ones(first.size, bool) if p_goal_all else qs >= qs.max() - 1e-9
+    chosen = qs - penalty
+    complete = np.ones(first.size, bool) if p_goal_all else chosen >= chosen.max() - 1e-9
     p = {a: v for a, v, c in zip(names, ps_goal.tolist(), complete) if c}
     se = dict(zip(names, ses.tolist()))
-    best = max(p, key=lambda a: (q[a], p[a]))  # equal Q: the likelier to reach the goal, then action order
-    return PlanResult(q, best, p[best], p, se, goal_holds, time.perf_counter() - t0, episodes, horizon)
+    value = dict(zip(names, chosen.tolist()))
+    best = max(p, key=lambda a: (value[a], p[a]))  # equal value: the likelier to reach the goal, then action order
+    sweeping = tuple(a for a, v in zip(names, penalty) if v > 0)
+    return PlanResult(q, best, p[best], p, se, goal_holds, time.perf_counter() - t0, episodes, horizon,
+                      sweeping=sweeping)
 
 
 def plan_with(planner: str, domain: Domain, start: ParticleSet | None = None, *,
@@ -223,7 +243,7 @@ def q_table(result: PlanResult) -> str:
     width = max(len("action"), *(len(a) for a in rows))
     lines = [f"{'action':<{width}}  {'Q':>7}  {'±se':>6}  {'p_goal':>6}", "-" * (width + 25)]
     for a in rows:
-        mark = "  <- best" if a == result.best else ""
+        mark = ("  sweeps a neighbour" if a in result.sweeping else "") + ("  <- best" if a == result.best else "")
         pg = f"{p[a]:6.3f}" if a in p else f"{'-':>6}"
         lines.append(f"{a:<{width}}  {result.q[a]:7.3f}  {result.q_stderr.get(a, float('nan')):6.3f}  {pg}{mark}")
     return "\n".join(lines)

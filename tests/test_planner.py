@@ -27,6 +27,7 @@ applicable(tap(O, left, 10)):t := usable(O):t, {left_tap}.
 at_start(O):t := coordX(O):t ~= X, X < 5, coordY(O):t ~= Y, Y < 40.
 applicable(push(O, right, 25)):t := usable(O):t, at_start(O):t.
 applicable(push(O, left, 25)):t := usable(O):t, at_start(O):t.
+{extra}
 """
 TRANSITION = "models/affordances/transition.dc"
 
@@ -35,11 +36,11 @@ def everywhere(arm, kind, distance_cm, shape, x, y):  # reachable/6
     return np.ones(np.shape(x), bool)
 
 
-def make_domain(tmp_path, goal_text, left_tap="fail", x=0.0, y=30.0):
+def make_domain(tmp_path, goal_text, left_tap="fail", x=0.0, y=30.0, extra=""):
     from pathlib import Path
 
     model = tmp_path / "line_world.dc"
-    model.write_text(LINE_WORLD.format(transition=Path(TRANSITION).resolve(), left_tap=left_tap))
+    model.write_text(LINE_WORLD.format(transition=Path(TRANSITION).resolve(), left_tap=left_tap, extra=extra))
     goal_file = tmp_path / "goal.dc"
     goal_file.write_text(goal_text)
     scene = parse_scene({"objects": [{"id": "o1", "model": "sprism_a", "x": x, "y": y}]}, "test")
@@ -264,11 +265,32 @@ def _applicable_at_start(objects):
     return {a for a, ok in zip(names, mask.all(axis=0)) if ok}
 
 
+@pytest.mark.parametrize("planner", ["flat", "search"])
+def test_a_first_action_that_sweeps_a_neighbour_loses_to_one_nearly_as_good(tmp_path, planner):
+    from planning.planner import SWEEP_PENALTY, plan_with
+
+    assert 0 < SWEEP_PENALTY < 1
+    # y > 50: either push gets there in one action (Q = -1 both); the right one sweeps
+    d = make_domain(tmp_path, "goal:t := coordY(o1):t ~= Y, Y > 50.",
+                    extra="sweeps(push(O, right, 25)):t := usable(O):t.")
+    r = plan_with(planner, d, episodes=20, horizon=3, rng=0)
+    assert r.q["push(o1,right,25)"] == r.q["push(o1,left,25)"] == -1.0
+    assert r.best == "push(o1,left,25)" and r.sweeping == ("push(o1,right,25)",)
+    assert "sweeps a neighbour" in q_table(r)
+    # without the sweeps clause the tie goes to the first in action order
+    assert plan_with(planner, make_domain(tmp_path, "goal:t := coordY(o1):t ~= Y, Y > 50."),
+                     episodes=20, horizon=3, rng=0).best == "push(o1,right,25)"
+    # x > 15: the sweeping right tap saves a whole action on anything else: it stays the best
+    d = make_domain(tmp_path, "goal:t := coordX(o1):t ~= X, X > 15.", extra="sweeps(tap(O, right, 10)):t := usable(O):t.")
+    r = plan_with(planner, d, episodes=20, horizon=4, rng=0)
+    assert r.best == "tap(o1,right,10)" and r.sweeping == ("tap(o1,right,10)",)
+
+
 def test_a_tap_needs_room_for_the_hand_beside_the_object():
     # o2 6 cm to o1's -x side (the right arm's hand side), level with it: no room for the right hand
     ok = _applicable_at_start([("sprism_a", 0, 40), ("sprism_a", -7, 40)])
     assert not {"tap(o1,right,10)", "tap(o1,right,20)"} & ok
-    assert {"tap(o1,left,10)", "push(o1,left,15)", "tap(o2,right,10)"} <= ok
+    assert {"tap(o1,left,10)", "push(o1,right,15)", "tap(o2,right,10)"} <= ok
     assert "tap(o2,left,10)" not in ok  # o1 is on o2's +x side, the left hand's
     # the neighbour further off (face 7 cm away), or overlapping by less than 2 cm across: room enough
     for far in ([("sprism_a", 0, 40), ("sprism_a", -11.5, 40)], [("sprism_a", 0, 40), ("sprism_a", -7, 47)]):
@@ -278,19 +300,31 @@ def test_a_tap_needs_room_for_the_hand_beside_the_object():
     assert "tap(o1,right,10)" in _applicable_at_start([("sprism_a", 0, 40), ("sprism_a", -7, 49)])
 
 
-def test_a_push_needs_room_for_the_paddle_beside_the_object():
+def _sweeping_at_start(objects):
+    """The default applicability's sweeps(A):t on a scene (applicable or not)."""
+    scene = parse_scene({"objects": [{"id": f"o{i + 1}", "model": m, "x": x, "y": y}
+                                     for i, (m, x, y) in enumerate(objects)]}, "test")
+    d = build_domain(scene, load_goal(1), "tests/fixtures/planner/paper_model.dc", reachable=everywhere)
+    rng = np.random.default_rng(0)
+    return {a for a, s in zip(d.actions, d.sweeping(d.engine.prior(1, rng), rng)) if s}
+
+
+def test_a_push_whose_paddle_would_sweep_a_neighbour_is_flagged_not_left_out():
     # o2 beside o1 on its -x side, where the right arm's paddle reaches (x in [-11, 3] of o1's centre)
-    ok = _applicable_at_start([("sprism_a", 0, 40), ("sprism_a", -7, 40)])
-    assert not {"push(o1,right,15)", "push(o1,right,25)", "push(o1,both,15)", "push(o1,both,25)"} & ok
-    assert {"push(o1,left,15)", "push(o1,left,25)"} <= ok  # the left paddle reaches only 3 cm to -x
-    # behind o1, in its shadow: the model's secondary clauses say what happens, the push is applicable
-    assert {"push(o1,right,15)", "push(o1,both,25)"} <= _applicable_at_start([("sprism_a", 0, 40), ("sprism_a", 0, 52)])
-    # beside but beyond the end of the hand's travel: applicable; within a 25 cm push's travel: not
-    ok = _applicable_at_start([("sprism_a", 0, 40), ("sprism_a", -7, 57)])
-    assert "push(o1,right,15)" in ok and "push(o1,right,25)" not in ok
-    assert "push(o1,right,25)" in _applicable_at_start([("sprism_a", 0, 40), ("sprism_a", -7, 66)])
+    objects = [("sprism_a", 0, 40), ("sprism_a", -7, 40)]
+    sweeping = _sweeping_at_start(objects)
+    assert {"push(o1,right,15)", "push(o1,right,25)", "push(o1,both,15)", "push(o1,both,25)"} <= sweeping
+    assert not {"push(o1,left,15)", "push(o1,left,25)"} & sweeping  # the left paddle reaches only 3 cm to -x
+    assert not any(a.startswith("tap(") for a in sweeping)
+    assert "push(o1,right,15)" in _applicable_at_start(objects)  # still applicable
+    # behind o1, in its shadow: the model's secondary clauses say what happens
+    assert not {"push(o1,right,15)", "push(o1,both,25)"} & _sweeping_at_start([("sprism_a", 0, 40), ("sprism_a", 0, 52)])
+    # beside but beyond the end of the hand's travel: not swept; within a 25 cm push's travel: swept
+    sweeping = _sweeping_at_start([("sprism_a", 0, 40), ("sprism_a", -7, 57)])
+    assert "push(o1,right,15)" not in sweeping and "push(o1,right,25)" in sweeping
+    assert "push(o1,right,25)" not in _sweeping_at_start([("sprism_a", 0, 40), ("sprism_a", -7, 66)])
     # a long bar's paddle lies within its own shadow: a neighbour beside the bar is not swept
-    assert "push(o1,right,15)" in _applicable_at_start([("lbar", 0, 40), ("sprism_a", -18, 40)])
+    assert "push(o1,right,15)" not in _sweeping_at_start([("lbar", 0, 40), ("sprism_a", -18, 40)])
 
 
 def test_applicability_footprints_are_the_catalogues_mean_per_shape():
