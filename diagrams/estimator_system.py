@@ -8,7 +8,8 @@ It takes a perception snapshot (evaluates ``observed_objects``, which renders th
 stereo perception only then) at the first update, to start the belief, and again each time the
 executor has finished a command whose effect the belief does not include yet, ``settle_s`` after the
 executor reported it finished (a pushed box may still slide): it predicts with that command's action
-and weighs by the snapshot. A command the executor could not start (phase "unreachable") changed
+and weighs by the snapshot (an object missing from it is looked for in up to LOOK_AGAIN_TRIES more
+snapshots, one per period). A command the executor could not start (phase "unreachable") changed
 nothing: only the snapshot is folded in. What the executor's status says about a command (its notes,
 a force stop) is added to the belief's notes as "<action>: <note>", so episode records show it. The
 belief and the filter's generator are its abstract state, updated by a periodic unrestricted event;
@@ -27,7 +28,7 @@ from pydrake.systems.framework import LeafSystem
 from planning.action_executor import ExecutionStatus
 from planning.planner_system import WorldModel
 from relaff_drake.errors import UserError
-from relaff_drake.estimator import Belief
+from relaff_drake.estimator import LOOK_AGAIN_TRIES, Belief
 
 UPDATE_PERIOD_S = 0.05
 SETTLE_S = 0.3
@@ -46,6 +47,12 @@ def not_executed_note(action, why: str) -> str:
 def executed_note(action, note: str) -> str:
     """What the executor said about an executed ``action`` (e.g. force_stop_note, a stroke cut short)."""
     return f"{action}: {note}"
+
+
+def looked_again_note(looks: int, seen: list[str]) -> str:
+    """Objects were missing after an action: ``looks`` more snapshots were taken; ``seen``: every
+    object seen in one of them or the first."""
+    return f"looked again {looks} time(s) for objects missing after the action; seen: {', '.join(seen) or 'none'}"
 
 
 def force_stop_note(phase: str) -> str:
@@ -69,6 +76,9 @@ class _State:
     rng: np.random.Generator | None = None
     finished_since: float | None = None  # when the executor was first seen finished with a new command
     snapshots: int = 0
+    # after an action: the snapshots looked at since it ended, each object's first sighting in them
+    looks: int = 0
+    sightings: tuple = ()
 
     def __deepcopy__(self, memo):
         # Drake clones abstract state (deepcopy) at every update; this state is never mutated in
@@ -135,7 +145,7 @@ class AffordanceStateEstimator(LeafSystem):
             return _State(pf.initialize(observations, rng), rng, None, st.snapshots + 1)
         status: ExecutionStatus = self._status.Eval(context)
         if not status.finished or status.command_id <= st.belief.command_id:
-            return st if st.finished_since is None else replace(st, finished_since=None)
+            return st if st.finished_since is None else replace(st, finished_since=None, looks=0, sightings=())
         if st.finished_since is None:
             return replace(st, finished_since=t)
         if t - st.finished_since < self.settle_s - 1e-9:
@@ -145,7 +155,13 @@ class AffordanceStateEstimator(LeafSystem):
             raise RuntimeError(f"estimator: the executor finished command {status.command_id} but the "
                                f"command input holds {None if command is None else command.command_id}")
         action = None if status.phase == "unreachable" else str(command.action)
-        observations = self._observed.Eval(context)
+        sightings = dict(st.sightings)
+        for o in self._observed.Eval(context):
+            if o.detected and o.id not in sightings:
+                sightings[o.id] = o
+        if set(st.belief.objects) - set(sightings) and st.looks < LOOK_AGAIN_TRIES:
+            return replace(st, looks=st.looks + 1, sightings=tuple(sightings.items()), snapshots=st.snapshots + 1)
+        observations = list(sightings.values())
         _domain, pf = self.world.lookup(st.belief)
         rng = copy.deepcopy(st.rng)
         belief = pf.update(st.belief, action, observations, rng, command_id=command.command_id)
@@ -157,5 +173,7 @@ class AffordanceStateEstimator(LeafSystem):
             # arm's reach, the action-noise fault's perturbation) goes into the episode record
             said = ((force_stop_note(status.stopped_by_force),) if status.stopped_by_force else ()) + tuple(status.notes)
             belief = replace(belief, notes=belief.notes + tuple(executed_note(command.action, n) for n in said))
+        if st.looks:
+            belief = replace(belief, notes=belief.notes + (looked_again_note(st.looks, sorted(sightings)),))
         return _State(belief, rng, None, st.snapshots + 1)
 

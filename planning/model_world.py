@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from relaff_drake.dc import ParticleSet
+from relaff_drake.estimator import LOOK_AGAIN_TRIES
 from relaff_drake.evaluation.criteria import perception_ok as perception_within_tolerance
 from relaff_drake.scene import Scene
 
@@ -112,7 +113,10 @@ def run_episode(scene: Scene, goal, options, *, model: str | Path | None = None,
         true_xy = coordinates(domain, truth)
         snapshot = {}
         for oid, xy in true_xy.items():  # what the robot sees (full observability unless faults)
-            if faults.detected(rng):
+            # after an action a missed object is looked for again, as the physics loop's estimator
+            # does (before the first action one missed keeps the scene's coordinates)
+            looks = 1 + (LOOK_AGAIN_TRIES if actions else 0)
+            if any(faults.detected(rng) for _ in range(looks)):
                 centre, size = faults.perturb_observation(xy, sizes[oid], rng)
                 seen[oid] = (float(centre[0]), float(centre[1]))
                 snapshot[oid] = (centre, size)

@@ -47,6 +47,13 @@ MIN_SIGMA_CM = 0.2
 # that moved less than ~1.5 cm (the learner's "moved" threshold, 3.03 sigma = the 2-D 1% radius)
 # still counts as predicted, as in exploration, however precise the perception.
 EFFECT_KERNEL_MIN_CM = 0.5
+# The loops (diagrams/estimator_system.py, planning/model_world.py) look again, up to this many
+# more snapshots, for an object missing from the snapshot after an action (the arm is home, nothing
+# moves meanwhile); each object's first sighting goes into the update. Without them the belief keeps
+# an unseen object at its prediction: in the fault evaluation (10% missed detections) two of the
+# five episodes that ended on a goal that did not hold had an object unseen at the end, its belief
+# 6-23 cm off where an unpredicted push had put it.
+LOOK_AGAIN_TRIES = 3
 
 
 @dataclass(frozen=True)

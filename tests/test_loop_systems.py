@@ -10,7 +10,7 @@ pytest.importorskip("pydrake")
 
 from pydrake.systems.analysis import Simulator  # noqa: E402
 
-from diagrams.estimator_system import SETTLE_S, AffordanceStateEstimator  # noqa: E402
+from diagrams.estimator_system import SETTLE_S, AffordanceStateEstimator, looked_again_note  # noqa: E402
 from planning.action_executor import ActionCommand, ExecutionStatus  # noqa: E402
 from planning.goals import load_goal  # noqa: E402
 from planning.motor_skills import ObjectBelief  # noqa: E402
@@ -106,6 +106,44 @@ def test_estimator_looks_again_for_an_object_missing_from_the_first_snapshot():
     est.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus())
     with pytest.raises(UserError, match="did not see o2"):
         Simulator(est, ctx).AdvanceTo(1.0)
+
+
+def test_estimator_looks_again_for_an_object_missing_after_an_action():
+    from diagrams.estimator_system import UPDATE_PERIOD_S
+    from relaff_drake.estimator import LOOK_AGAIN_TRIES
+
+    def run(later_snapshot):
+        est = AffordanceStateEstimator(world(), seed=3)
+        ctx = est.CreateDefaultContext()
+        est.GetInputPort("observed_objects").FixValue(ctx, PAPER)
+        est.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus())
+        est.GetInputPort("command").FixValue(ctx, None)
+        sim = Simulator(est, ctx)
+        sim.AdvanceTo(0.01)
+        b0 = est.GetOutputPort("belief").Eval(ctx)
+        # o2 pushed to y = 65, then missing from the snapshot after the action
+        est.GetInputPort("command").FixValue(ctx, ActionCommand(parse_action("push(o2,right,25)"),
+                                                                ObjectBelief(12, 55, 0, (4, 8, 8)), 1))
+        est.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus(1, "stroke"))
+        sim.AdvanceTo(1.0)
+        est.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus(1, "done"))
+        est.GetInputPort("observed_objects").FixValue(ctx, [obs("o1", 10, 35), ObservedObject.missing("o2")])
+        t_first = 1.0 + SETTLE_S  # about when the first snapshot after the action is looked at
+        sim.AdvanceTo(t_first + UPDATE_PERIOD_S * 1.5)
+        assert est.GetOutputPort("belief").Eval(ctx).update_id == b0.update_id  # looking again, not updated
+        est.GetInputPort("observed_objects").FixValue(ctx, later_snapshot)
+        sim.AdvanceTo(t_first + UPDATE_PERIOD_S * (LOOK_AGAIN_TRIES + 2))
+        return est.GetOutputPort("belief").Eval(ctx)
+
+    # seen in a later look: that sighting is folded in with the action, once
+    b = run([obs("o1", 10, 35), obs("o2", 12, 66)])
+    assert b.command_id == 1 and b.step == 1 and b.action == "push(o2,right,25)"
+    assert b.objects["o2"].seen and abs(b.mean("o2")[1] - 66) < 0.6
+    assert any(n.startswith("looked again") and "o2" in n for n in b.notes)
+    # never seen: after LOOK_AGAIN_TRIES more looks the update goes ahead without it
+    b = run([obs("o1", 10, 35), ObservedObject.missing("o2")])
+    assert b.command_id == 1 and not b.objects["o2"].seen
+    assert looked_again_note(LOOK_AGAIN_TRIES, ["o1"]) in b.notes, b.notes
 
 
 def planner_context(planner, belief, status=ExecutionStatus()):
