@@ -42,13 +42,18 @@ def world(goal=1, reachable=workspace, particles=300):
     return WorldModel(load_goal(goal), MODEL, particles, reachable=reachable)
 
 
-def test_estimator_alone_starts_then_folds_in_a_finished_action():
-    est = AffordanceStateEstimator(world(), seed=3)
+def idle_estimator(seed=3):
+    """An estimator seeing PAPER, no command sent yet: (system, context, simulator)."""
+    est = AffordanceStateEstimator(world(), seed=seed)
     ctx = est.CreateDefaultContext()
     est.GetInputPort("observed_objects").FixValue(ctx, PAPER)
     est.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus())
     est.GetInputPort("command").FixValue(ctx, None)
-    sim = Simulator(est, ctx)
+    return est, ctx, Simulator(est, ctx)
+
+
+def test_estimator_alone_starts_then_folds_in_a_finished_action():
+    est, ctx, sim = idle_estimator()
     assert est.GetOutputPort("belief").Eval(ctx) is None
     sim.AdvanceTo(0.01)  # the update at t = 0 takes the first snapshot
     b0 = est.GetOutputPort("belief").Eval(ctx)
@@ -113,12 +118,7 @@ def test_estimator_looks_again_for_an_object_missing_after_an_action():
     from relaff_drake.estimator import LOOK_AGAIN_TRIES
 
     def run(later_snapshot):
-        est = AffordanceStateEstimator(world(), seed=3)
-        ctx = est.CreateDefaultContext()
-        est.GetInputPort("observed_objects").FixValue(ctx, PAPER)
-        est.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus())
-        est.GetInputPort("command").FixValue(ctx, None)
-        sim = Simulator(est, ctx)
+        est, ctx, sim = idle_estimator()
         sim.AdvanceTo(0.01)
         b0 = est.GetOutputPort("belief").Eval(ctx)
         # o2 pushed to y = 65, then missing from the snapshot after the action
