@@ -4,8 +4,9 @@ An action starts at the object's landmark point for its direction (the side poin
 near point for a push), taken from what the robot *believes* about the object (``ObjectBelief``:
 table frame, cm, degrees). The hand's contact point is placed ``PRE_ACTION_GAP_CM`` before that
 point (further where the belief is uncertain: ``approach_gap_cm``), then moves in a straight
-Cartesian line to where the action's distance takes it from there, releases and retreats home. Between home and the object the paddles travel above the boxes and come down over the
-pre-action pose, checked by forward kinematics (they must not touch the object, a neighbour or the
+Cartesian line to where the action's distance takes it from there, releases and retreats home.
+Between home and the object the paddles travel above the boxes and come down over the pre-action
+pose, checked by forward kinematics (they must not touch the object, a neighbour or the
 table before the stroke: a touch fires the force trigger). Joint targets come from Drake's
 ``InverseKinematics`` (SNOPT) on a robot-only plant, solved at knots along each path and joined by
 cubic splines; the plant's PD actuators track them.
@@ -38,7 +39,8 @@ PRE_ACTION_GAP_CM = 2.0
 # on the object: the gap is at least APPROACH_SIGMAS standard deviations of the believed face (along
 # the stroke) plus APPROACH_MARGIN_CM. In the fault evaluation (perception noise 1 cm, belief sigma
 # about 0.9 cm) the force trigger stopped 21 of the 39 approaches whose believed face lay more than
-# 1 cm beyond the true one, and 13 of the 211 within 0.5 cm: about 1.3 cm of the 2 cm gap is slack.
+# 1 cm beyond the true one, and 13 of the 211 whose believed face lay less than 0.5 cm beyond it (or
+# short of it): about 1.3 cm of the 2 cm gap is slack.
 # With the clean stereo belief (sigma 0.26 cm on average) the gap stays 2 cm. The stroke grows by
 # as much as the gap, so that it ends where it would have (the effect the model learned).
 APPROACH_SIGMAS = 2.5

@@ -59,8 +59,8 @@ class PlanResult:
         p_goal: P(goal holds within the horizon | best first action, then the uniform default policy);
             None without applicable actions. The closed loop replans after every action, so it
             usually does better than this.
-        p_goal_by_action: the same for the best first actions (tied on Q), or for every first
-            action when planned with ``p_goal_all``.
+        p_goal_by_action: the same for the best first actions (tied on the value ``best`` is
+            chosen by), or for every first action when planned with ``p_goal_all``.
         q_stderr: the standard error of each Q estimate.
         goal_holds: the goal already holds in the start state (weighted majority of its particles).
         seconds: wall time of the planning step.
