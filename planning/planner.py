@@ -39,11 +39,14 @@ DEFAULT_HORIZON = 4
 # planning/sequence_search.py (Q from each first action's best continuation, not a random one).
 # The names are the harness's (relaff_drake/evaluation/records.py), so the CLI and the loops agree.
 DEFAULT_PLANNER = PLANNERS[0]
-# A first action that sweeps a neighbour (Domain.sweeping: planning/applicability.dc's sweeps/1)
-# counts this much worse when the best is chosen, its Q being what the model predicts: the model
-# does not know where the neighbour goes, and in physics 70 of 102 such pushes moved one where it
-# did not predict (a replan, often an action more). Half an action: an alternative that is as good
-# or nearly is taken, a sweep that saves a whole action is not given up.
+# The open-loop search (planning/sequence_search.plan_open_loop) counts a first action that sweeps
+# a neighbour (Domain.sweeping: planning/applicability.dc's sweeps/1) this much worse when it
+# chooses the best, its Q being what the model predicts: the model does not know where the
+# neighbour goes, and in physics 70 of 102 such pushes moved one where it did not predict (a replan,
+# often an action more). Half an action: an alternative as good or nearly is taken, a sweep that
+# saves a whole action is not given up. Algorithm 1 (``plan``) only reports them: its Q under the
+# uniform default policy separates first actions by less than that (with the penalty its
+# model-world success fell from 114 to 108 of 120: docs/benchmarks.md).
 SWEEP_PENALTY = 0.5
 
 
@@ -53,9 +56,9 @@ class PlanResult:
 
     Attributes:
         q: first action -> Q estimate (in the domain's action order).
-        best: the argmax of Q, less SWEEP_PENALTY for a first action in ``sweeping``; among equal
-            values the one with the higher p_goal, then the first in action order; None without
-            applicable actions.
+        best: the argmax of Q (the open-loop search: less SWEEP_PENALTY for a first action in
+            ``sweeping``); among equal values the one with the higher p_goal, then the first in
+            action order; None without applicable actions.
         p_goal: P(goal holds within the horizon | best first action, then the uniform default policy);
             None without applicable actions. The closed loop replans after every action, so it
             usually does better than this.
@@ -154,7 +157,7 @@ def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DE
     if first.size == 0:
         return PlanResult({}, None, None, goal_holds=goal_holds, seconds=time.perf_counter() - t0,
                           episodes=episodes, horizon=horizon)
-    penalty = sweep_penalties(domain, ps0, rng)[first]
+    sweeping = tuple(domain.actions[c] for c in first[domain.sweeping(ps0, rng)[first]])
 
     n = first.size * episodes
     src = np.zeros(n, np.intp) if ps0.n == 1 else rng.choice(ps0.n, size=n, p=w0)
@@ -175,7 +178,7 @@ def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DE
         ret[live] -= 1.0  # acting in a state where the goal does not hold
         if t == horizon - 1 and not p_goal_all:
             # every reward is in, Q is final: only the best first actions' episodes go on (p_goal)
-            qs = ret.reshape(first.size, episodes).mean(axis=1) - penalty
+            qs = ret.reshape(first.size, episodes).mean(axis=1)
             best_rows = np.flatnonzero(qs >= qs.max() - 1e-9)
             ps, live = _keep(ps, live, np.isin(live // episodes, best_rows))
             if live.size == 0:
@@ -200,13 +203,10 @@ def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DE
     ses = ret.std(axis=1, ddof=1) / np.sqrt(episodes) if episodes > 1 else np.full(first.size, np.nan)
     names = [domain.actions[c] for c in first]
     q = dict(zip(names, qs.tolist()))
-    chosen = qs - penalty
-    complete = np.ones(first.size, bool) if p_goal_all else chosen >= chosen.max() - 1e-9
+    complete = np.ones(first.size, bool) if p_goal_all else qs >= qs.max() - 1e-9
     p = {a: v for a, v, c in zip(names, ps_goal.tolist(), complete) if c}
     se = dict(zip(names, ses.tolist()))
-    value = dict(zip(names, chosen.tolist()))
-    best = max(p, key=lambda a: (value[a], p[a]))  # equal value: the likelier to reach the goal, then action order
-    sweeping = tuple(a for a, v in zip(names, penalty) if v > 0)
+    best = max(p, key=lambda a: (q[a], p[a]))  # equal Q: the likelier to reach the goal, then action order
     return PlanResult(q, best, p[best], p, se, goal_holds, time.perf_counter() - t0, episodes, horizon,
                       sweeping=sweeping)
 
