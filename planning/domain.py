@@ -34,8 +34,8 @@ APPLICABILITY_DC = Path(__file__).resolve().parent / "applicability.dc"
 RELATIONS_DC = Path(__file__).resolve().parent / "goals" / "relations.dc"
 APPLICABLE = "applicable(A):t"
 GOAL = "goal:t"
-# The actions the planners are wary of (planning/applicability.dc: a push whose paddle would sweep a
-# neighbour). A program without sweeps/1 clauses has none.
+# The actions the open-loop search is wary of and both planners report (planning/applicability.dc: a
+# push whose paddle would sweep a neighbour). A program without sweeps/1 clauses has none.
 SWEEPS = "sweeps(A):t"
 # Object centres are looked up on this grid (cm) of precomputed action spaces: one index per particle
 # instead of one per stroke sample. The IK maps themselves are on a 2 cm grid.

@@ -200,8 +200,8 @@ def plan_open_loop(domain: Domain, start=None, *, horizon: int = 4, samples: int
     -(d + 1) too. The ``rerank`` best sequences are then re-estimated on ``rerank_samples`` fresh
     particles each; Q(a0) is the best re-estimated return among a0's sequences (the search's own
     estimate for a first action none of whose sequences was re-estimated), p_goal that sequence's
-    probability of reaching the goal. The best first action is chosen as planning.planner.plan
-    chooses it (Q less SWEEP_PENALTY for a sweep, then p_goal).
+    probability of reaching the goal. The best first action is the argmax of Q less
+    planning.planner.SWEEP_PENALTY for one that sweeps a neighbour, then of p_goal.
 
     Args:
         domain, start, rng: as for planning.planner.plan.
