@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
-import re
 from collections import Counter
 from pathlib import Path
 
@@ -27,8 +25,8 @@ from relaff_drake.actions import parse_action
 from relaff_drake.dc.parser import parse_single
 from relaff_drake.scene import Scene, SceneObject, load_scene_list
 
-UNPREDICTED = re.compile(r"^(o\w*): observed at .* which the model did not predict")
-MOVED_CM = 1.5
+from eval_failures import unpredicted  # benchmarks/eval_failures.py: the same reading of the notes
+
 
 
 def everywhere(*args):
@@ -70,12 +68,7 @@ def analyse(folder: Path, rules: Sweeps) -> Counter:
             believed = Scene(tuple(SceneObject(o.id, o.model, *centres[o.id], 0.0, o.color)
                                    for o in scene.objects))
             flagged = action in rules.sweeping(believed, scene.goal, centres)
-            moved = False
-            for note in after["belief"]["notes"]:
-                m = UNPREDICTED.match(note)
-                if m and m.group(1) != main:
-                    t0, t1 = before["truth"][m.group(1)], after["truth"][m.group(1)]
-                    moved |= math.hypot(t1[0] - t0[0], t1[1] - t0[1]) > MOVED_CM
+            moved = any(unpredicted(before, after, main)[1])
             c[("flagged" if flagged else "not", "moved a neighbour" if moved else "did not")] += 1
     return c
 

@@ -19,16 +19,32 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import re
 import sys
 from collections import Counter
 from pathlib import Path
 
 from diagrams.estimator_system import executed_note, force_stop_note, not_executed_note
 from planning.motor_skills import STROKE_CUT_SHORT
+from relaff_drake.estimator import unpredicted_object
 
-UNPREDICTED = re.compile(r"^(o\w*): observed at .* which the model did not predict")
 MOVED_CM = 1.5
+
+
+def unpredicted(before: dict, after: dict, main: str) -> tuple[bool, list[bool]]:
+    """The effects of the action between two recorded steps that the model did not predict (the
+    estimator's notes in ``after``): whether one was of the object acted on (``main``), and for each
+    other object with one whether it moved (> MOVED_CM in truth) rather than staying put."""
+    on_main, others = False, []
+    for note in after["belief"]["notes"]:
+        oid = unpredicted_object(note)
+        if oid is None:
+            continue
+        if oid == main:
+            on_main = True
+        else:
+            t0, t1 = before["truth"][oid], after["truth"][oid]
+            others.append(math.hypot(t1[0] - t0[0], t1[1] - t0[1]) > MOVED_CM)
+    return on_main, others
 
 
 def analyse(folder: Path) -> Counter:
@@ -53,17 +69,10 @@ def analyse(folder: Path) -> Counter:
             c["stopped on the approach"] += stop
             stopped_episode |= stop
             c["cut short by reach"] += executed_note(action, STROKE_CUT_SHORT) in notes
-            for n in notes:
-                m = UNPREDICTED.match(n)
-                if not m:
-                    continue
-                oid = m.group(1)
-                if oid == main:
-                    c["unpredicted: the object acted on"] += 1
-                else:
-                    t0, t1 = before["truth"][oid], after["truth"][oid]
-                    moved = math.hypot(t1[0] - t0[0], t1[1] - t0[1]) > MOVED_CM
-                    c["unpredicted: another object that moved" if moved else "unpredicted: another object, still"] += 1
+            on_main, others = unpredicted(before, after, main)
+            c["unpredicted: the object acted on"] += on_main
+            c["unpredicted: another object that moved"] += sum(others)
+            c["unpredicted: another object, still"] += len(others) - sum(others)
         if stopped_episode:
             c["failed episodes with an approach stop" if not e["success"] else
               "successful episodes with an approach stop"] += 1

@@ -26,6 +26,7 @@ from the generator seeded at construction.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -113,6 +114,23 @@ class Belief:
         return {"step": self.step, "action": self.action, "effect_predicted": self.effect_predicted,
                 "ess": round(self.ess, 1), "objects": [o.to_dict() for o in self.objects.values()],
                 "notes": list(self.notes)}
+
+
+def unpredicted_note(object_id: str, x: float, y: float, action, pvalue: float) -> str:
+    """The belief's note when an observed effect was not one the model predicts (the object's belief
+    was reset to its observation at (x, y) cm). ``unpredicted_object`` reads it back."""
+    return (f"{object_id}: observed at ({x:.1f}, {y:.1f}), which the model did not predict "
+            f"after {action} (p = {pvalue:.3f}); belief reset to the observation")
+
+
+_UNPREDICTED = re.compile(r"^(\S+): observed at \(.*\), which the model did not predict after ")
+
+
+def unpredicted_object(note: str) -> str | None:
+    """The object an ``unpredicted_note`` is about, or None for any other note (episode records'
+    readers: benchmarks/eval_failures.py)."""
+    m = _UNPREDICTED.match(note)
+    return m.group(1) if m else None
 
 
 def systematic_resample(weights: np.ndarray, rng: np.random.Generator, n: int | None = None) -> np.ndarray:
@@ -252,8 +270,7 @@ class ParticleFilter:
                 # Not an effect the model predicts: follow the perception for this object.
                 value[rx] = o.x + rng.normal(0.0, s, self.n)
                 value[ry] = o.y + rng.normal(0.0, s, self.n)
-                notes.append(f"{oid}: observed at ({o.x:.1f}, {o.y:.1f}), which the model did not predict "
-                             f"after {action} (p = {pvalues[oid]:.3f}); belief reset to the observation")
+                notes.append(unpredicted_note(oid, o.x, o.y, action, pvalues[oid]))
                 continue
             logw += -0.5 * ((pred - z) ** 2).sum(axis=1) / s**2
         w = np.exp(logw - logw.max())

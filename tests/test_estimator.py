@@ -80,6 +80,11 @@ def test_unpredicted_effect_is_reported_and_followed():
     assert b.objects["o1"].effect_pvalue < 0.01 and b.objects["o2"].effect_pvalue > 0.1
     assert abs(b.mean("o1")[0] + 30) < 0.3  # the belief follows the perception
     assert any("did not predict" in n for n in b.notes)
+    # the records' readers find which object it was from the note itself
+    from relaff_drake.estimator import unpredicted_object
+
+    assert [unpredicted_object(n) for n in b.notes] == ["o1"]
+    assert unpredicted_object("not seen: o2 (kept at the prediction)") is None
 
 
 def test_a_small_bump_of_a_neighbour_is_still_a_predicted_effect():
