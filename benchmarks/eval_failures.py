@@ -25,6 +25,7 @@ from pathlib import Path
 
 from diagrams.estimator_system import executed_note, force_stop_note, not_executed_note
 from planning.motor_skills import STROKE_CUT_SHORT
+from relaff_drake.actions import parse_action
 from relaff_drake.estimator import unpredicted_object
 
 MOVED_CM = 1.5
@@ -61,7 +62,7 @@ def analyse(folder: Path) -> Counter:
             action = before.get("action")
             if not action:
                 continue
-            main = action.split("(")[1].split(",")[0]
+            main = parse_action(action).obj
             notes = after["belief"]["notes"]
             c["actions"] += 1
             c["not executed"] += any(n.startswith(not_executed_note(action, "")) for n in notes)
