@@ -75,11 +75,9 @@ def random_scene(n: int, seed: int):
 def first_action_count(scene) -> int:
     """The applicable first actions, as planning/applicability.dc derives them for the scene (whole
     strokes in the IK action spaces, occlusion, room for the hand): the domain's own count."""
-    import numpy as np
-
     domain = build_domain(scene, load_goal(4), MODEL)
     rng = np.random.default_rng(0)
-    _names, mask = domain.engine.applicable(domain.engine.prior(1, rng), "applicable(A):t", rng)
+    _names, mask = domain.engine.applicable(domain.engine.prior(1, rng), domain.applicable_pattern, rng)
     return int(mask.sum())
 
 
