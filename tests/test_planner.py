@@ -303,6 +303,22 @@ def test_a_tap_needs_room_for_the_hand_beside_the_object():
     assert "tap(o1,right,10)" in _applicable_at_start([("sprism_a", 0, 40), ("sprism_a", -7, 49)])
 
 
+def test_a_push_needs_room_for_the_paddle_to_come_down_behind_the_object():
+    # o1's back face at y 35.75: the paddle comes down over y 29.75-35.25, x -11..3 of o1 (right
+    # arm), -3..11 (left), -15..15 (both). o2 a big prism 12 cm to the right, its footprint reaching
+    # y 25.4-40.6: in the right and both paddles' way, not the left's.
+    ok = _applicable_at_start([("sprism_a", 0, 40), ("bprism_a", -12, 33)])
+    assert not {"push(o1,right,15)", "push(o1,right,25)", "push(o1,both,15)", "push(o1,both,25)"} & ok
+    assert {"push(o1,left,15)", "push(o1,left,25)", "tap(o1,right,10)"} <= ok
+    # beyond the span (a big prism's side 0.5 cm past the right paddle's end), or past where the
+    # paddle comes down (its near face at y 35.9): room enough
+    assert "push(o1,right,15)" in _applicable_at_start([("sprism_a", 0, 40), ("bprism_a", -13.5, 33)])
+    assert "push(o1,both,15)" not in _applicable_at_start([("sprism_a", 0, 40), ("bprism_a", -13.5, 33)])
+    assert "push(o1,right,15)" in _applicable_at_start([("sprism_a", 0, 40), ("bprism_a", -12, 43.5)])
+    # or short of it, nearer the robot (its far face at y 29.25): room enough
+    assert "push(o1,right,15)" in _applicable_at_start([("sprism_a", 0, 40), ("sprism_a", -12, 25)])
+
+
 def _sweeping_at_start(objects):
     """The default applicability's sweeps(A):t on a scene (applicable or not)."""
     scene = parse_scene({"objects": [{"id": f"o{i + 1}", "model": m, "x": x, "y": y}
