@@ -131,7 +131,8 @@ def simulate_action(scene: Scene, action: Action, *, belief: ObjectBelief | None
     Args:
         scene: a validated Scene (relaff_drake.scene); its poses are the start state.
         action: e.g. ``parse_action("push(o2,both,15)")``; its object must be in the scene.
-        belief: the pose/size the robot acts on; default the object's true pose and size.
+        belief: the pose/size the robot acts on; default the object's true pose and size. The
+            hand's way to it keeps off the other objects' true poses.
         scenario: station settings (time step, contact, seed); default StationScenario(scene).
             Its ``scene`` is replaced by ``scene``.
         meshcat: a Meshcat to draw into (None: no drawing); the run is recorded and published
@@ -160,7 +161,8 @@ def simulate_action(scene: Scene, action: Action, *, belief: ObjectBelief | None
     plant = station.GetSubsystemByName("plant")
     simulator = Simulator(diagram)
     root = simulator.get_mutable_context()
-    command = ActionCommand(action, belief or belief_from_truth(scene, action.obj), 1)
+    command = ActionCommand(action, belief or belief_from_truth(scene, action.obj), 1,
+                            tuple(belief_from_truth(scene, o) for o in scene.ids if o != action.obj))
     diagram.GetInputPort("executor.command").FixValue(root, command)
     status_port = diagram.GetOutputPort("executor.status")
 

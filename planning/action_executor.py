@@ -42,11 +42,13 @@ ACTION_NOISE_STREAM = 7002
 
 @dataclass(frozen=True)
 class ActionCommand:
-    """One action to run, with the object's believed pose and size (table frame: cm, degrees)."""
+    """One action to run, with the object's believed pose and size (table frame: cm, degrees) and
+    the other objects' (the hand's way to the object keeps off them)."""
 
     action: Action
     belief: ObjectBelief
     command_id: int
+    neighbours: tuple[ObjectBelief, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -182,7 +184,7 @@ def _make_executor(skills: MotorSkills, force_threshold_n: float, q_initial, act
             strokes, noise_note = noisy_strokes(cmd, action_noise_cm, seed)
             noted = (noise_note,) if noise_note else ()
             try:
-                plan = self.skills.plan(cmd.action, cmd.belief, q_now, strokes)
+                plan = self.skills.plan(cmd.action, cmd.belief, q_now, strokes, cmd.neighbours)
             except ActionUnreachable as e:
                 return _Mode(ExecutionStatus(cmd.command_id, "unreachable", None, (str(e),) + noted),
                              q_hold=q_now.copy())

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -523,7 +524,7 @@ class MotorSkills:
         return first
 
     def _free_line(self, strokes: list[HandStroke], q0: np.ndarray, ends: dict, name: str,
-                   behind: bool = False, avoid: BoxObstacle | None = None) -> Segment:
+                   behind: bool = False, avoid: tuple[BoxObstacle, ...] = ()) -> Segment:
         """The acting hands' contact points in straight lines from where they are at q0 to ends[arm]
         (world), the face free: position-only IK, each knot from the last without restarts (so the
         hand keeps its orientation as far as it can and never jumps to another posture branch),
@@ -532,7 +533,7 @@ class MotorSkills:
         than TRANSIT_SPEED_M_S nor its joints than JOINT_SPEED_RAD_S. With ``behind`` no paddle
         corner comes nearer the object (further along the stroke's direction) than at q0, by
         more than BEHIND_SLACK_M: a hand rising beside the object turns its fingers away from it;
-        with ``avoid`` the line also ends where a paddle would enter that box."""
+        the line also ends where a paddle would enter one of the boxes ``avoid``."""
         starts = {s.arm: self.ik.contact_point_W(s.arm, s.kind, q0) for s in strokes}
         limits = {s.arm: (s.direction_W, self._front_m(s, q0) + BEHIND_SLACK_M) if behind else None
                   for s in strokes}
@@ -579,12 +580,16 @@ class MotorSkills:
         return out
 
     def plan(self, action: Action, belief: ObjectBelief, q_now: np.ndarray,
-             strokes: list[HandStroke] | None = None) -> ActionPlan:
+             strokes: list[HandStroke] | None = None, neighbours: Sequence[ObjectBelief] = ()) -> ActionPlan:
         """The whole action from the robot's current joint angles back to home.
 
         Args:
             strokes: the hand strokes to make instead of ``hand_strokes(action, belief)`` (e.g.
                 perturbed by ``perturb_strokes``).
+            neighbours: the other objects as the robot believes them: the way to the pre-action
+                pose keeps off them as it keeps off the object itself (not the stroke: pushing a
+                neighbour along is the action's effect; nor the way home, as the stroke has moved
+                what they were believed to be).
         Raises:
             ActionUnreachable: the pre-action pose or the stroke's start has no IK solution.
         """
@@ -620,13 +625,15 @@ class MotorSkills:
         above = {s.arm: s.start_W + np.array([0, 0, APPROACH_LIFT_M]) - s.direction_W * APPROACH_BACK_M
                  for s in strokes}
         descent, _ = self._line(strokes, starts, above, q_pre, DESCENT_S, "approach", guarded=True, allow_short=True)
-        target = BoxObstacle.from_belief(belief)
+        # In the physics evaluation of session 4 the way there (the rise from the descent's top,
+        # the move over) brushed a neighbour in 2 of 275 actions while keeping off the object only.
+        avoid = (BoxObstacle.from_belief(belief),) + tuple(BoxObstacle.from_belief(n) for n in neighbours)
         top = self._up(strokes, descent.knots[-1], TRANSIT_HEIGHT_M)
         # Rising with the fingers kept from swinging towards the object, else (near the body the
         # folded arm cannot) any way that misses it: whichever gets the paddle higher.
-        climb = max((self._free_line(strokes, descent.knots[-1], top, "approach", behind=b, avoid=target)
+        climb = max((self._free_line(strokes, descent.knots[-1], top, "approach", behind=b, avoid=avoid)
                      for b in (True, False)), key=lambda c: self._lowest_m(strokes, c.knots[-1]))
-        over = self._high_move(strokes, q_now, climb.knots[-1], "approach", avoid=target)
+        over = self._high_move(strokes, q_now, climb.knots[-1], "approach", avoid=avoid)
         segments.append(_joined("approach", True, [over, _reversed(climb), _reversed(descent)]))
         q = segments[-1].knots[-1]
 
@@ -674,15 +681,16 @@ class MotorSkills:
         """How far the paddle of stroke ``s``'s hand reaches along the stroke's direction at q (m)."""
         return float(np.max(self._corners_W(s.arm, q) @ s.direction_W))
 
-    def _hits(self, strokes: list[HandStroke], q: np.ndarray, box: BoxObstacle | None) -> bool:
-        """Whether an acting hand's paddle at q enters ``box`` (None: nothing to hit)."""
-        if box is None:
+    def _hits(self, strokes: list[HandStroke], q: np.ndarray, boxes: tuple[BoxObstacle, ...]) -> bool:
+        """Whether an acting hand's paddle at q enters one of ``boxes``."""
+        if not boxes:
             return False
         self.ik.plant.SetPositions(self.ik.context, q)
         for s in strokes:
             X_WH = self.ik.plant.CalcRelativeTransform(self.ik.context, self.ik.plant.world_frame(),
                                                        self.ik.hand_frame[s.arm])
-            if box.contains_any(X_WH.multiply(PADDLE_POINTS_H.T).T):
+            points = X_WH.multiply(PADDLE_POINTS_H.T).T
+            if any(box.contains_any(points) for box in boxes):
                 return True
         return False
 
@@ -691,11 +699,11 @@ class MotorSkills:
         return min(float(np.min(self._corners_W(s.arm, q)[:, 2])) for s in strokes)
 
     def _high_move(self, strokes: list[HandStroke], q0: np.ndarray, q1: np.ndarray, name: str,
-                   front: dict | None = None, avoid: BoxObstacle | None = None) -> Segment:
+                   front: dict | None = None, avoid: tuple[BoxObstacle, ...] = ()) -> Segment:
         """A joint-space move q0 -> q1 that keeps the paddles up: the lowest paddle corner stays
         above its floor, CLEAR_OF_BOXES_M (lower only towards an end that is itself lower: the
         ends' heights interpolated), and a paddle lower than that reaches no further along its
-        stroke than ``front[arm]`` (m; the object is beyond) nor enters the box ``avoid``, checked
+        stroke than ``front[arm]`` (m; the object is beyond) nor enters a box of ``avoid``, checked
         by forward kinematics along the way. Where a straight joint-space interpolation does not,
         it goes through an IK posture with the hands high (MOVE_MID_HEIGHTS_M) above a midpoint,
         and each half is treated the same way (up to MOVE_SPLITS times; past that, or with no

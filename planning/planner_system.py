@@ -346,7 +346,8 @@ class AffordancePlanner(LeafSystem):
         best = result.best
         action = parse_action(best)
         command = ActionCommand(action, object_belief(belief, domain.scene, action.obj),
-                                (st.command.command_id + 1) if st.command is not None else 1)
+                                (st.command.command_id + 1) if st.command is not None else 1,
+                                tuple(object_belief(belief, domain.scene, o) for o in belief.objects if o != action.obj))
         step = LoopStep(index, belief.to_dict(), best, result.q[best], dict(result.q),
                         result.p_goal, goal_belief, result.seconds, command.command_id,
                         tuple(str(b.action) for b in blocks))

@@ -192,7 +192,7 @@ def test_approach_stays_above_the_boxes_until_over_the_pre_action_pose(skills):
     target = M.BoxObstacle.from_belief(b, margin_m=0.0)
     for q, corners, p in _samples(skills, plan.segments[0], "right"):
         assert corners[:, 2].min() > M.TABLE_CLEARANCE_M - 0.002  # never into the table
-        assert not skills._hits([stroke], q, target)  # never into the object it will push
+        assert not skills._hits([stroke], q, (target,))  # never into the object it will push
         if corners[:, 2].min() < M.CLEAR_OF_BOXES_M - M.MOVE_TOLERANCE_M:
             # Low only in the column above the pre-action pose, where the descent is.
             assert np.linalg.norm((p - stroke.start_W)[:2]) < 0.06, p
@@ -220,6 +220,26 @@ def test_high_move_goes_over_what_a_joint_interpolation_sweeps_through(skills):
     move = skills._high_move([s], skills.q_home, up.knots[-1], "approach")
     low = [skills._lowest_m([s], q) for q, _, _ in _samples(skills, move, "right")]
     assert min(low) > min(M.CLEAR_OF_BOXES_M, skills._lowest_m([s], up.knots[-1])) - M.MOVE_TOLERANCE_M - 0.005
+
+
+def test_the_way_to_the_pre_action_pose_keeps_off_the_neighbours(skills):
+    # The physics evaluation's g2_n6_c00: pushing o5 with the left arm, the hand rising from behind
+    # o5 towards the move over swept through the top of o3, 2 cm beside the pre-action pose's column.
+    action = parse_action("push(o5,left,25)")
+    o5 = M.ObjectBelief(9.3, 24.0, 0.0, SPRISM)
+    o3 = M.ObjectBelief(16.0, 25.0, 0.0, SPRISM)
+    (stroke,) = M.hand_strokes(action, o5)
+    o3_box = (M.BoxObstacle.from_belief(o3, margin_m=0.0),)
+
+    def brushes(plan):
+        return any(skills._hits([stroke], q, o3_box) for q, _, _ in _samples(skills, plan.segments[0], "left"))
+
+    assert brushes(skills.plan(action, o5, skills.q_home))  # keeping off o5 alone
+    kept_off = skills.plan(action, o5, skills.q_home, neighbours=[o3])
+    assert not brushes(kept_off)
+    # and it still comes down onto the same pre-action pose
+    start = skills.ik.contact_point_W("left", "push", kept_off.segments[1].knots[0])
+    assert np.abs(start - stroke.start_W).max() < M.POSITION_TOL_M + 1e-4  # IK: within 2 mm on each axis
 
 
 def test_near_push_is_not_stopped_and_moves_its_object():
@@ -257,3 +277,34 @@ def test_applicability_paddle_spans_match_the_pushing_hands(skills):
                                                              skills.ik.hand_frame[s.arm])
                 xs += [world_to_table_point(p)[0] - x for p in X_WH.multiply(M.PADDLE_POINTS_H.T).T]
             assert min(xs) == pytest.approx(lo, abs=1.0) and max(xs) == pytest.approx(hi, abs=1.0), (arm, x, y)
+
+
+def test_applicability_push_room_matches_the_descending_paddle(skills):
+    # planning/applicability.dc's push_blocked/2 (where a pushing paddle comes down, from the
+    # object's back face along the stroke) against forward kinematics of the planned descent: every
+    # paddle point lower than the lowest box of the catalogue lies in that band.
+    import re
+
+    from planning.domain import APPLICABILITY_DC
+    from relaff_drake.catalogue import CATALOGUE
+    from relaff_drake.frames import world_to_table_point
+
+    near, far = map(float, re.search(r"YS - DS / 2 < YO - DO / 2 - ([\d.]+), YS \+ DS / 2 > YO - DO / 2 - ([\d.]+)",
+                                     APPLICABILITY_DC.read_text()).groups())
+    lowest_box_cm = min(m.size_cm[2] for m in CATALOGUE.values())
+    for x, y in ((-15.0, 35.0), (0.0, 40.0), (15.0, 35.0), (-8.0, 50.0)):
+        belief = M.ObjectBelief(x, y, 0.0, SPRISM)
+        back = y - SPRISM[1] / 2
+        for arm in ("left", "right", "both"):
+            action = parse_action(f"push(o1,{arm},15)")
+            approach = skills.plan(action, belief, skills.q_home).segments[0]
+            trajectory = approach.trajectory()
+            ys = []
+            for t in np.linspace(approach.duration - M.DESCENT_S, approach.duration, 30):
+                skills.ik.plant.SetPositions(skills.ik.context, trajectory.value(t).ravel())
+                for s in M.hand_strokes(action, belief):
+                    X_WH = skills.ik.plant.CalcRelativeTransform(skills.ik.context, skills.ik.plant.world_frame(),
+                                                                 skills.ik.hand_frame[s.arm])
+                    p = world_to_table_point(X_WH.multiply(M.PADDLE_POINTS_H.T).T)
+                    ys += list(p[p[:, 2] < lowest_box_cm, 1] - back)
+            assert ys and -far < min(ys) and max(ys) < -near, (arm, x, y, min(ys), max(ys))
