@@ -622,12 +622,25 @@ class MotorSkills:
         # and APPROACH_BACK_M behind) and the climb (face free) towards TRANSIT_HEIGHT_M; from
         # q_now to the climb's top a move that keeps the paddles above the boxes (``_high_move``).
         starts = {s.arm: s.start_W for s in strokes}
-        above = {s.arm: s.start_W + np.array([0, 0, APPROACH_LIFT_M]) - s.direction_W * APPROACH_BACK_M
-                 for s in strokes}
-        descent, _ = self._line(strokes, starts, above, q_pre, DESCENT_S, "approach", guarded=True, allow_short=True)
-        # In the physics evaluation of session 4 the way there (the rise from the descent's top,
-        # the move over) brushed a neighbour in 2 of 275 actions while keeping off the object only.
-        avoid = (BoxObstacle.from_belief(belief),) + tuple(BoxObstacle.from_belief(n) for n in neighbours)
+
+        def descent_from(back_m: float) -> Segment:
+            above = {s.arm: s.start_W + np.array([0, 0, APPROACH_LIFT_M]) - s.direction_W * back_m
+                     for s in strokes}
+            return self._line(strokes, starts, above, q_pre, DESCENT_S, "approach", guarded=True,
+                              allow_short=True)[0]
+
+        # The way there keeps off the neighbours too: keeping off the object only, the rise from
+        # the descent's top swept through a neighbour in the physics evaluation of session 4.
+        others = tuple(BoxObstacle.from_belief(n) for n in neighbours)
+        avoid = (BoxObstacle.from_belief(belief),) + others
+        descent = descent_from(APPROACH_BACK_M)
+        # Coming down from behind, the tilted paddle can brush the top of a neighbour on that side
+        # (3 taps of 271 actions of that evaluation, each stopped by the force trigger): then it
+        # comes straight down, where that clears them.
+        if any(self._hits(strokes, q, others) for q in descent.knots):
+            straight = descent_from(0.0)
+            if not any(self._hits(strokes, q, others) for q in straight.knots):
+                descent = straight
         top = self._up(strokes, descent.knots[-1], TRANSIT_HEIGHT_M)
         # Rising with the fingers kept from swinging towards the object, else (near the body the
         # folded arm cannot) any way that misses it: whichever gets the paddle higher.

@@ -242,6 +242,22 @@ def test_the_way_to_the_pre_action_pose_keeps_off_the_neighbours(skills):
     assert np.abs(start - stroke.start_W).max() < M.POSITION_TOL_M + 1e-4  # IK: within 2 mm on each axis
 
 
+def test_a_tap_comes_straight_down_where_coming_from_behind_would_brush_a_neighbour(skills):
+    # The physics evaluation's g2_n6_c06: tapping o5 with the right arm, the paddle coming down from
+    # 3 cm behind the pre-action pose brushed the top of o4, 7.4 cm off o5's face on that side.
+    action = parse_action("tap(o5,right,10)")
+    o5 = M.ObjectBelief(-16.6, 34.9, 0.0, (4.0, 9.0, 7.5))
+    o4 = M.ObjectBelief(-28.0, 35.9, 0.0, (4.0, 14.5, 9.0))
+    (stroke,) = M.hand_strokes(action, o5)
+    o4_box = (M.BoxObstacle.from_belief(o4, margin_m=0.0),)
+
+    def brushes(plan):
+        return any(skills._hits([stroke], q, o4_box) for q, _, _ in _samples(skills, plan.segments[0], "right", n=300))
+
+    assert brushes(skills.plan(action, o5, skills.q_home))
+    assert not brushes(skills.plan(action, o5, skills.q_home, neighbours=[o4]))
+
+
 def test_near_push_is_not_stopped_and_moves_its_object():
     from diagrams.run_action import simulate_action
     from relaff_drake.scene import parse_scene
