@@ -126,10 +126,9 @@ def test_no_interaction_data_falls_back_to_the_geometric_prior():
     pm = model.actions[("tap", 10.0, "right")].pairs[("sprism", "sprism")]
     assert pm.region.source == PRIOR
     travel = model.actions[("tap", 10.0, "right")].main["sprism"][0].dist.intercept
-    # The paper's hand-written bounds (4, 14), with the main object's travel for the stroke and
-    # touching boxes perceived a little off (region.TOUCHING_CM) inside.
+    # The paper's hand-written bounds (4, 14), with the main object's travel for the stroke.
     assert travel == pytest.approx(10.3, abs=0.5)
-    assert pm.region.dx == pytest.approx((4.0 - 3.0, 4.0 + travel)) and pm.region.dy == (-8.5, 8.5)
+    assert pm.region.dx == pytest.approx((4.0, 4.0 + travel)) and pm.region.dy == (-8.5, 8.5)
     # ... and a secondary in the way is carried to the end of that travel.
     assert pm.displX.source == PRIOR_SEC
     assert pm.displX.dist.mean(np.array([[6.0, 1.0]]))[0] == pytest.approx(travel - 2.0)
@@ -196,9 +195,8 @@ def test_region_is_not_an_empty_sliver_when_the_still_samples_lie_further_along(
     moved[[1, 2, 5, 7]] = True
     box = rg.learn_box(u, v, moved, rg.prior_box(7.29))
     assert box.contains(u[[2, 5, 7]], v[[2, 5, 7]]).all()
-    assert 4.45 < box.u_hi < 6.15 and box.u_lo == -rg.TOUCHING_CM and (box.v_lo, box.v_hi) == (-1.0, 1.0)
-    assert box.contains(u[1], v[1])  # touching (u = -0.01), it moved
-    assert rg.accuracy(box, u, v, moved) == pytest.approx(0.95)
+    assert 4.45 < box.u_hi < 6.15 and box.u_lo == 0.0 and (box.v_lo, box.v_hi) == (-1.0, 1.0)
+    assert rg.accuracy(box, u, v, moved) == pytest.approx(0.9)
 
 
 def test_rows_without_a_stroke_are_left_out_unless_asked():

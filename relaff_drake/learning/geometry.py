@@ -10,8 +10,7 @@ we measure a secondary's position in coordinates where that geometry is factored
     across it:         v = d_across / s_across       overlap fraction (|v| < 1 = the faces overlap)
 
 with s_* the sums of half-sizes of the two shapes. In these coordinates data from different shape
-pairs can be pooled, a prior region is (-3, D) x (-1, 1) for every pair (region.py: from 3 cm
-before touching, as touching boxes are perceived a little off), and a model linear in (u, v)
+pairs can be pooled, a prior region is (0, D) x (-1, 1) for every pair, and a model linear in (u, v)
 is linear in (distX, distY) for each pair, so every written clause keeps the paper's form.
 
 Only right-arm and two-arm actions are learned (the left arm is mirrored, see model.py); for them the

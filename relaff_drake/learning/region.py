@@ -36,20 +36,11 @@ class Box:
         return (u > self.u_lo) & (u < self.u_hi) & (v > self.v_lo) & (v < self.v_hi)
 
 
-# Boxes whose faces overlap (|v| < 1) cannot also overlap along the stroke (u < 0) unless they
-# touch: a perceived u below 0 is two touching boxes seen a little off, or turned. In our
-# exploration all 6 samples with u in (-3, 0) and |v| < 1 moved; in the physics evaluation of
-# session 5 so did all 6 neighbours believed at u in (-2, 0) when their neighbour was acted on
-# (by 2 to 17 cm, 3 of them in failed episodes): objects end up touching after a push. So the
-# region starts this far before the touching line.
-TOUCHING_CM = 3.0
-
-
 def prior_box(distance_cm: float) -> Box:
-    """Geometry alone: the faces close from touching (u = 0, less TOUCHING_CM) to the end of the
-    stroke (u = D), and overlap across the stroke (|v| < 1). With two small prisms and tap(10)
-    this is DX in (1, 14), DY in (-8, 8): the paper's region (DX > 4) but for touching boxes."""
-    return Box(-TOUCHING_CM, float(distance_cm), -1.0, 1.0)
+    """Geometry alone: the faces close from touching (u = 0) to the end of the stroke (u = D), and
+    overlap across the stroke (|v| < 1). With two small prisms and tap(10) this is the paper's
+    DX in (4, 14), DY in (-8, 8)."""
+    return Box(0.0, float(distance_cm), -1.0, 1.0)
 
 
 def learn_box(u: np.ndarray, v: np.ndarray, moved: np.ndarray, prior: Box) -> Box | None:
