@@ -635,8 +635,8 @@ class MotorSkills:
         avoid = (BoxObstacle.from_belief(belief),) + others
         descent = descent_from(APPROACH_BACK_M)
         # Coming down from behind, the tilted paddle can brush the top of a neighbour on that side
-        # (3 taps of 271 actions of that evaluation, each stopped by the force trigger): then it
-        # comes straight down, where that clears them.
+        # (3 taps of 271 actions in a physics evaluation of session 5, each stopped by the force
+        # trigger): then it comes straight down, where that clears them.
         if any(self._hits(strokes, q, others) for q in descent.knots):
             straight = descent_from(0.0)
             if not any(self._hits(strokes, q, others) for q in straight.knots):

@@ -345,9 +345,9 @@ class AffordancePlanner(LeafSystem):
             return finish("no applicable action", result)
         best = result.best
         action = parse_action(best)
+        neighbours = tuple(object_belief(belief, domain.scene, o) for o in belief.objects if o != action.obj)
         command = ActionCommand(action, object_belief(belief, domain.scene, action.obj),
-                                (st.command.command_id + 1) if st.command is not None else 1,
-                                tuple(object_belief(belief, domain.scene, o) for o in belief.objects if o != action.obj))
+                                (st.command.command_id + 1) if st.command is not None else 1, neighbours)
         step = LoopStep(index, belief.to_dict(), best, result.q[best], dict(result.q),
                         result.p_goal, goal_belief, result.seconds, command.command_id,
                         tuple(str(b.action) for b in blocks))
