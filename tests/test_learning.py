@@ -126,10 +126,9 @@ def test_no_interaction_data_falls_back_to_the_geometric_prior():
     pm = model.actions[("tap", 10.0, "right")].pairs[("sprism", "sprism")]
     assert pm.region.source == PRIOR
     travel = model.actions[("tap", 10.0, "right")].main["sprism"][0].dist.intercept
-    # The paper's hand-written bounds (4, 14), with the main object's travel for the stroke, and
-    # from the centres level (DX > 0): touching boxes believed a little off (region.prior_box).
+    # The paper's hand-written bounds (4, 14), with the main object's travel for the stroke.
     assert travel == pytest.approx(10.3, abs=0.5)
-    assert pm.region.dx == pytest.approx((0.0, 4.0 + travel)) and pm.region.dy == (-8.5, 8.5)
+    assert pm.region.dx == pytest.approx((4.0, 4.0 + travel)) and pm.region.dy == (-8.5, 8.5)
     # ... and a secondary in the way is carried to the end of that travel.
     assert pm.displX.source == PRIOR_SEC
     assert pm.displX.dist.mean(np.array([[6.0, 1.0]]))[0] == pytest.approx(travel - 2.0)

@@ -159,18 +159,16 @@ def _learn_region(kind: str, travel: float, main: str, sec: str, levels) -> Regi
     fitted mean, else the action distance), the prior's extent along the stroke."""
     frame = frame_for(kind, main, sec)
     (ou, su), (ov, sv) = frame.axis_maps()
-    # The prior reaches back from touching (u = 0) to the centres level (distance ou along the stroke).
-    prior = rg.prior_box(travel, contact_cm=ou)
     box, source, used = None, PRIOR, []
     for source, pool in levels:
         u, v = _uv(kind, pool)
         moved = np.array([s.moved for s in pool], bool)
-        box = rg.learn_box(u, v, moved, prior)
+        box = rg.learn_box(u, v, moved, rg.prior_box(travel))
         if box is not None:
             used = pool
             break
     if box is None:
-        box, source = prior, PRIOR
+        box, source = rg.prior_box(travel), PRIOR
     u_raw = sorted((ou + su * box.u_lo, ou + su * box.u_hi))
     v_raw = sorted((ov + sv * box.v_lo, ov + sv * box.v_hi))
     dx, dy = (u_raw, v_raw) if kind == "tap" else (v_raw, u_raw)

@@ -36,16 +36,11 @@ class Box:
         return (u > self.u_lo) & (u < self.u_hi) & (v > self.v_lo) & (v < self.v_hi)
 
 
-def prior_box(distance_cm: float, contact_cm: float = 0.0) -> Box:
+def prior_box(distance_cm: float) -> Box:
     """Geometry alone: the faces close from touching (u = 0) to the end of the stroke (u = D), and
     overlap across the stroke (|v| < 1). With two small prisms and tap(10) this is the paper's
-    DX in (4, 14), DY in (-8, 8).
-
-    Boxes whose faces overlap across the stroke can be believed at u < 0 only when they touch and
-    are seen a little off, or turned, as they often are after a push: with ``contact_cm`` (the sum
-    of the half-sizes along the stroke) the box reaches back to u = -contact_cm, the secondary's
-    centre level with the main object's; DX in (0, 14) for the example."""
-    return Box(-float(contact_cm), float(distance_cm), -1.0, 1.0)
+    DX in (4, 14), DY in (-8, 8)."""
+    return Box(0.0, float(distance_cm), -1.0, 1.0)
 
 
 def learn_box(u: np.ndarray, v: np.ndarray, moved: np.ndarray, prior: Box) -> Box | None:
