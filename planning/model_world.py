@@ -112,10 +112,10 @@ def run_episode(scene: Scene, goal, options, *, model: str | Path | None = None,
     while True:
         true_xy = coordinates(domain, truth)
         snapshot = {}
+        # after an action a missed object is looked for again, as the physics loop's estimator does
+        # (before the first action one missed keeps the scene's coordinates)
+        looks = 1 + (LOOK_AGAIN_TRIES if actions else 0)
         for oid, xy in true_xy.items():  # what the robot sees (full observability unless faults)
-            # after an action a missed object is looked for again, as the physics loop's estimator
-            # does (before the first action one missed keeps the scene's coordinates)
-            looks = 1 + (LOOK_AGAIN_TRIES if actions else 0)
             if any(faults.detected(rng) for _ in range(looks)):
                 centre, size = faults.perturb_observation(xy, sizes[oid], rng)
                 seen[oid] = (float(centre[0]), float(centre[1]))

@@ -651,8 +651,7 @@ class MotorSkills:
         q = segments[-1].knots[-1]
 
         D = max(s.distance_m for s in strokes)  # the stroke's speed whatever its gap
-        stroke, short = self._line(strokes, {s.arm: s.start_W for s in strokes},
-                                   {s.arm: s.end_W for s in strokes}, q,
+        stroke, short = self._line(strokes, starts, {s.arm: s.end_W for s in strokes}, q,
                                    max(MIN_SEGMENT_S, 1.5 * D / STROKE_SPEED_M_S), "stroke",
                                    guarded=False, allow_short=True)
         if short:
