@@ -48,6 +48,10 @@ CASES = [
     ("x:0 ~ gaussian(0, 1). x:t+1 ~ val(X) := x:t ~= X. y:t+1 ~ val(1) := x:t ~= X, X > 0. "
      "z:t+1 ~ gaussian(Y, 1) := y:t ~= Y. z:t+1 ~ val(Z) := z:t ~= Z, \\+ y:t ~= _.",
      "z:t ~= Z, Z > 0.5", None, ("go", "go", "go")),
+    # each _ in an action pattern is its own variable: action(kick(O, _, _)) matches kick(a, left, 2)
+    ("o(a). o(b). x(O):0 ~ val(0) := o(O). kicked(O):t := action(kick(O, _, _)). "
+     "x(O):t+1 ~ val(Y) := x(O):t ~= X, kicked(O):t, Y is X + 1. x(O):t+1 ~ val(X) := x(O):t ~= X, \\+ kicked(O):t.",
+     "x(a):t ~= 2, x(b):t ~= 0", None, ("kick(a,left,2)", "kick(a,right,10)")),
     # deterministic state facts carried by the transition
     ("flag:0 ~ bool(0.5). moved:t+1 := action(go). seen:t+1 := flag:t ~= true. "
      "flag:t+1 ~ val(F) := flag:t ~= F.", "moved:t, \\+ seen:t", None, ("go",)),

@@ -1617,7 +1617,8 @@ class VectorEngine:
         """The patterns P of the literals action(P) in a clause's body (top level, not negated)."""
         hit = self._clause_actions.get(id(c))
         if hit is None:
-            hit = [g.args[0] for g in c.body
+            # renamed: each ``_`` its own variable (action(tap(M, _, _)) matches tap(o1, left, 20))
+            hit = [rename(g.args[0], {}) for g in c.body
                    if isinstance(g, Struct) and g.functor == "action" and len(g.args) == 1]
             self._clause_actions[id(c)] = hit
         return hit
