@@ -52,6 +52,11 @@ CASES = [
     ("o(a). o(b). x(O):0 ~ val(0) := o(O). kicked(O):t := action(kick(O, _, _)). "
      "x(O):t+1 ~ val(Y) := x(O):t ~= X, kicked(O):t, Y is X + 1. x(O):t+1 ~ val(X) := x(O):t ~= X, \\+ kicked(O):t.",
      "x(a):t ~= 2, x(b):t ~= 0", None, ("kick(a,left,2)", "kick(a,right,10)")),
+    # ... and in a transition clause's body beside another _ (footprint(S, W, _))
+    ("o(a). o(b). w(a, 4, 8). w(b, 6, 9). x(O):0 ~ val(0) := o(O). "
+     "x(O):t+1 ~ val(Y) := action(kick(O, _)), w(O, W, _), x(O):t ~= X, Y is X + W. "
+     "x(O):t+1 ~ val(X) := x(O):t ~= X, \\+ action(kick(O, _)).",
+     "x(a):t ~= 4, x(b):t ~= 6", None, ("kick(a,left)", "kick(b,2)")),
     # deterministic state facts carried by the transition
     ("flag:0 ~ bool(0.5). moved:t+1 := action(go). seen:t+1 := flag:t ~= true. "
      "flag:t+1 ~ val(F) := flag:t ~= F.", "moved:t, \\+ seen:t", None, ("go",)),

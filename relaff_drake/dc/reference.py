@@ -10,7 +10,7 @@ stratification guarantees that a negated goal only looks at complete lower strat
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -405,6 +405,7 @@ class ReferenceEngine:
         self.an = analyse(program, registry if registry is not None else bi.REGISTRY)
         level = _strata(self.an)
         self._rv_clauses = {}  # layer -> [(stratum, [clauses])]
+        self._fresh_clauses: dict = {}  # id(clause) -> (clause, its copy with fresh variables)
         for layer, groups in (("static", [self.an.static]), ("prior", [self.an.prior, self.an.same]),
                               ("cur", [self.an.same])):
             by: dict = {}
@@ -417,12 +418,23 @@ class ReferenceEngine:
             self._rv_clauses[layer] = sorted(by.items())
 
     # -- world generation --
+    def _fresh(self, c: Clause) -> Clause:
+        """The clause with each ``_`` its own variable, as the prover's calls rename them (in
+        action(tap(M, left, _)), footprint(S, W, _) the two must not be one). Made once per clause."""
+        hit = self._fresh_clauses.get(id(c))
+        if hit is None:
+            m: dict = {}
+            hit = self._fresh_clauses[id(c)] = (c, replace(
+                c, head=rename(c.head, m), body=tuple(rename(b, m) for b in c.body),
+                dist=None if c.dist is None else rename(c.dist, m)))
+        return hit[1]
+
     def _fixpoint(self, w: World, layer: str, rng, evidence: dict, apply_ev) -> None:
         for _level, clauses in self._rv_clauses[layer]:
             changed = True
             while changed:
                 changed = False
-                for c in clauses:
+                for c in map(self._fresh, clauses):
                     prover = Prover(self.an, w)
                     for s in list(prover.solve(c.body, {}, c.where)):
                         if self._define(w, c, s, rng, evidence, apply_ev):
@@ -458,7 +470,7 @@ class ReferenceEngine:
         """Evaluate next-state (or prior) clauses once on a complete world."""
         defined: dict = {}
         for key, cs in clauses_by_key.items():
-            for c in cs:
+            for c in map(self._fresh, cs):
                 for s in list(Prover(self.an, w).solve(c.body, {}, c.where)):
                     head = resolve(c.head, s)
                     if not is_ground(head):
