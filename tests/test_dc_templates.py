@@ -138,7 +138,10 @@ def test_template_steps_agree_in_distribution_on_the_paper_model(seed, templates
             assert d1.all() and d2.all()
             se = np.sqrt((x1.var() + x2.var()) / n) + 1e-9
             assert abs(x1.mean() - x2.mean()) < 4.5 * se, (o, c, x1.mean(), x2.mean())
-            assert abs(x1.std() - x2.std()) < 0.05 * max(x1.std(), 1e-3) + 1e-6, (o, c, x1.std(), x2.std())
+            # the spread by its sampling error (fourth moments): a rare effect (a push that moves a
+            # box ahead of it in a few particles) makes it wide
+            se_var = np.sqrt(sum((((x - x.mean()) ** 4).mean() - x.var() ** 2) / n for x in (x1, x2)))
+            assert abs(x1.var() - x2.var()) < 4.5 * se_var + 1e-6, (o, c, x1.std(), x2.std())
     q1 = e1.holds(p1, "left(o1, o2):t", r1)[0].mean()
     q2 = e2.holds(p2, "left(o1, o2):t", r2)[0].mean()
     assert abs(q1 - q2) < 4.5 * np.sqrt(max(q1 * (1 - q1), 0.01) * 2 / n), (q1, q2)

@@ -141,7 +141,7 @@ def test_written_program_has_the_dialect_and_a_comment_per_clause(tmp_path):
     lines = text.splitlines()
     assert "% Produced by: relaff learn x.csv" in lines
     # Written outside models/affordances/: transition.dc is copied in, so the file stands alone.
-    assert "coordX(O):t+1 ~ val(X) := coordX(O):t ~= X, \\+ displX(O):t ~= _." in lines
+    assert "slideX(O):t ~ val(X) := coordX(O):t ~= X, \\+ displX(O):t ~= _." in lines
     clause_starts = [i for i, l in enumerate(lines) if re.match(r"(displ[XY]|approx_ok)\(", l)]
     assert clause_starts
     for i in clause_starts:
@@ -308,14 +308,16 @@ def test_secondary_clause_variance_grows_with_the_leverage_of_its_point(tmp_path
     from relaff_drake.dc.program import Program
 
     levs = []
+    # o2 5 cm aside: inside the pair's region, but neither centre is across the other's face, so
+    # transition.dc's contact rule leaves its coordinate to the clause
     for dx in (5.0, 13.0):  # the region's two ends
         program = Program.from_file(tmp_path / "m.dc")
         program.add_scene(Scene((SceneObject("o1", "sprism_a", 0.0, 40.0),
-                                 SceneObject("o2", "sprism_a", dx, 40.0)), source="test"))
+                                 SceneObject("o2", "sprism_a", dx, 45.0)), source="test"))
         eng = make_engine(program, "vectorized", "tap(o1,right,10)")
-        parts = eng.step(eng.prior(4000, np.random.default_rng(43)), "tap(o1,right,10)", np.random.default_rng(44))
+        parts = eng.step(eng.prior(8000, np.random.default_rng(43)), "tap(o1,right,10)", np.random.default_rng(44))
         vals, _, _ = eng.value(parts, parse_single("coordX(o2):t", "term"), np.random.default_rng(45))
-        h = right.dist.leverage(np.array([[dx, 0.0]]))[0]
-        assert np.var(vals) == pytest.approx(right.noise_variance * (1 + h), rel=0.1)
+        h = right.dist.leverage(np.array([[dx, 5.0]]))[0]
+        assert np.var(vals) == pytest.approx(right.noise_variance * (1 + h), rel=0.07)  # 4 sd of 8000
         levs.append(1 + h)
-    assert max(levs) > 1.25 * min(levs)  # so the check above tells the leverage from a constant
+    assert max(levs) > 1.2 * min(levs)  # so the check above tells the leverage from a constant (1.07 / 0.93)

@@ -349,11 +349,11 @@ def test_a_push_whose_paddle_would_sweep_a_neighbour_is_flagged_not_left_out():
 def test_applicability_footprints_are_the_catalogues_mean_per_shape():
     import re
 
-    from planning.domain import APPLICABILITY_DC
+    from relaff_drake.learning.dcwriter import TRANSITION_DC
     from relaff_drake.catalogue import CATALOGUE, SHAPES
 
     facts = {m[0]: (float(m[1]), float(m[2])) for m in
-             re.findall(r"^footprint\((\w+), ([\d.]+), ([\d.]+)\)\.", APPLICABILITY_DC.read_text(), re.M)}
+             re.findall(r"^footprint\((\w+), ([\d.]+), ([\d.]+)\)\.", TRANSITION_DC.read_text(), re.M)}
     assert set(facts) == set(SHAPES)
     for shape, (x, y) in facts.items():
         sizes = [m.size_cm for m in CATALOGUE.values() if m.shape == shape]

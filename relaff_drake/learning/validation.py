@@ -93,7 +93,7 @@ def predict(model_path: str | Path, rows: list[ExplorationRow], n_samples: int, 
         key = (row.action, row.arm, row.param)
         if key not in per_action:
             per_action[key] = _for_action(base, *key)
-            if not any(_mentions_action(c) and not _other_action(c, *key) for c in base.clauses):
+            if not any(_is_effect(c) and not _other_action(c, *key) for c in base.clauses):
                 undefined.append(f"{row.action}({_p(row.param)}, {row.arm})")
         program = per_action[key].copy()
         scene = row_scene(row)
@@ -113,10 +113,13 @@ def predict(model_path: str | Path, rows: list[ExplorationRow], n_samples: int, 
     return Predictions(used, samples, observed, undefined)
 
 
-def _mentions_action(clause) -> bool:
+def _is_effect(clause) -> bool:
+    """An affordance clause: a displacement under an action (not transition.dc's contact rules,
+    which apply to any tap or push but only move what some displacement moves)."""
     from relaff_drake.dc.terms import Struct
 
-    return any(isinstance(lit, Struct) and lit.functor == "action" for lit in clause.body)
+    return clause.key in (("displX", 1), ("displY", 1)) and any(
+        isinstance(lit, Struct) and lit.functor == "action" for lit in clause.body)
 
 
 def _other_action(clause, kind: str, arm: str, param: float) -> bool:
