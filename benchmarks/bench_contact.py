@@ -13,17 +13,24 @@ touching, < -width: the secondary ended behind the main), by the kind of contact
 - corner: the footprints overlap across the stroke, but neither centre is across the other's face;
 - bar: one of the two is a long bar (it turns).
 
-Footprints are the catalogue's mean per shape, as transition.dc's footprint/3.
+Then the objects beside a push, in its paddle's span and travel (transition.dc's beside_paddle/4,
+not ahead/2) that the paddle's end passed: how many moved, and where they ended against the line
+where their back face is level with the paddle's end (the fit of transition.dc's swept/1).
+
+Footprints are the catalogue's mean per shape, as transition.dc's footprint/3; paddle spans are
+transition.dc's paddle_span/3.
 """
 
 from __future__ import annotations
 
 import argparse
+import re
 from collections import defaultdict
 
 import numpy as np
 
 from relaff_drake.catalogue import CATALOGUE, SHAPES
+from relaff_drake.learning.dcwriter import TRANSITION_DC
 from relaff_drake.learning.schema import read_exploration_csv
 
 PASSED_CM = 2.0  # nearer than touching by more than this: the struck box did not stay ahead
@@ -65,6 +72,36 @@ def contacts(rows, fp) -> list[tuple[str, str, float]]:
     return out
 
 
+def paddle_spans() -> dict[str, tuple[float, float]]:
+    text = TRANSITION_DC.read_text()
+    return {m[0]: (float(m[1]), float(m[2]))
+            for m in re.findall(r"^paddle_span\((\w+), (-?[\d.]+), (-?[\d.]+)\)\.", text, re.M)}
+
+
+def swept(rows, fp, spans) -> list[tuple[bool, float]]:
+    """(moved > 1.5 cm, final y minus the paddle-line centre) of every object beside a push whose
+    paddle's end passed it."""
+    out = []
+    for r in rows:
+        eff = r.observed(True)
+        if eff is None or r.action != "push":
+            continue
+        (wm, dm), (ws, ds) = fp[r.main_shape], fp[r.sec_shape]
+        lo, hi = spans[r.arm]
+        xm, ym, xs, ys = r.main_x, r.main_y, r.sec_x, r.sec_y
+        in_travel = ys + ds / 2 > ym - dm / 2 - 4 and ys - ds / 2 < ym - dm / 2 - 2 + r.param
+        left = lo < -wm / 2 and xs + ws / 2 > xm + lo and xs - ws / 2 < xm - wm / 2
+        right = hi > wm / 2 and xs - ws / 2 < xm + hi and xs + ws / 2 > xm + wm / 2
+        ahead = ys > ym and abs(xs - xm) < max(wm, ws) / 2 and "lbar" not in (r.main_shape, r.sec_shape)
+        if not in_travel or not (left or right) or ahead:
+            continue
+        line = ym + eff["displY_main"] - dm / 2 + ds / 2  # its centre with its back face at the paddle's end
+        if line <= ys:
+            continue  # the paddle's end stopped short of its back face
+        out.append((bool(np.hypot(eff["displX_sec"], eff["displY_sec"]) > 1.5), ys + eff["displY_sec"] - line))
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("csv", nargs="*", default=["data/exploration1200.csv"])
@@ -87,6 +124,16 @@ def main(argv=None) -> int:
             p10, p50, p90 = np.percentile(g, [10, 50, 90])
             print(f"| {action} | {kind} | {g.size} | {int((g < -PASSED_CM).sum())} | "
                   f"{int((np.abs(g) <= 0.5).sum())} | {p10:.2f} | {p50:.2f} | {p90:.2f} |")
+    sw = swept(rows, fp, paddle_spans())
+    moved = np.array([m for m, _ in sw])
+    end = np.array([e for _, e in sw])
+    print()
+    print("Beside a push, passed by the paddle's end: final y minus where its back face is level with it, cm")
+    print("| n | moved (> 1.5 cm) | mean | sd | 10% | median | 90% |")
+    print("|---|---|---|---|---|---|---|")
+    if sw:
+        p10, p50, p90 = np.percentile(end, [10, 50, 90])
+        print(f"| {len(sw)} | {int(moved.sum())} | {end.mean():.2f} | {end.std():.2f} | {p10:.2f} | {p50:.2f} | {p90:.2f} |")
     return 0
 
 

@@ -271,15 +271,16 @@ def test_near_push_is_not_stopped_and_moves_its_object():
 
 
 def test_applicability_paddle_spans_match_the_pushing_hands(skills):
-    # planning/applicability.dc's paddle_span/3 facts (the level paddle's reach across a push, from
-    # the object's centre in table x) against forward kinematics of the planned stroke's start.
+    # transition.dc's paddle_span/3 facts (the level paddle's reach across a push, from the object's
+    # centre in table x; the applicability's sweeps/1 and the model's swept/1 use them) against
+    # forward kinematics of the planned stroke's start.
     import re
 
-    from planning.domain import APPLICABILITY_DC
     from relaff_drake.frames import world_to_table_point
+    from relaff_drake.learning.dcwriter import TRANSITION_DC
 
     facts = {m[0]: (float(m[1]), float(m[2])) for m in
-             re.findall(r"^paddle_span\((\w+), (-?[\d.]+), (-?[\d.]+)\)\.", APPLICABILITY_DC.read_text(), re.M)}
+             re.findall(r"^paddle_span\((\w+), (-?[\d.]+), (-?[\d.]+)\)\.", TRANSITION_DC.read_text(), re.M)}
     assert set(facts) == {"left", "right", "both"}
     for x, y in ((-15.0, 35.0), (0.0, 40.0), (15.0, 35.0)):
         belief = M.ObjectBelief(x, y, 0.0, SPRISM)

@@ -88,3 +88,28 @@ def test_what_the_rule_leaves_to_the_clauses():
     # and an object not ahead along a push (beside it, 5 cm off in x) keeps its place
     objs = [("o1", "sprism_a", 0.0, 30.0), ("o2", "sprism_a", 5.0, 40.0)]
     assert after(objs, "push(o1,right,20)")["o2"] == (5.0, 40.0)
+
+
+def test_a_push_sweeps_what_lies_beside_it_in_the_paddles_travel():
+    # a right-arm push's paddle reaches 11 cm to the object's -x side: o2, 8 cm to that side with its
+    # back face 3 cm in front of o1's, is carried forward, its back face about level with o1's after
+    # the push (50 - 8.5 / 2) or beyond (swept/1: mean 1.87 cm, sd 6.35); o3 on the +x side, out of
+    # the paddle's 3 cm there, and o4 beyond the paddle's travel stay.
+    objs = [("o1", "sprism_a", 0.0, 30.0), ("o2", "sprism_a", -8.0, 33.0), ("o3", "sprism_a", 8.0, 33.0),
+            ("o4", "sprism_a", -30.0, 60.0)]
+    p = Program.from_text(EFFECTS.format(secondary=""))
+    p.add_scene(parse_scene({"frame": "table", "objects": [
+        {"id": i, "model": m, "x": x, "y": y} for i, m, x, y in objs]}, "<test scene>"))
+    eng = VectorEngine(p)
+    rng = np.random.default_rng(0)
+    ps = eng.step(eng.prior(20_000, rng), "push(o1,right,20)", rng)
+    y2, _ = eng.get(ps, "coordY(o2):t")
+    level = 50.0 - 8.5 / 2 + 8.5 / 2  # its centre with its back face level with o1's
+    assert np.mean(y2 > 33.0 + 1.5) > 0.99
+    assert np.median(y2 - level) == pytest.approx(1.87, abs=0.2)
+    assert y2.min() >= 33.0  # never behind where it stood
+    for oid, y0 in (("o3", 33.0), ("o4", 60.0)):
+        y, _ = eng.get(ps, f"coordY({oid}):t")
+        assert np.all(y == y0), oid
+    x2, _ = eng.get(ps, "coordX(o2):t")
+    assert np.all(x2 == -8.0)
