@@ -15,7 +15,8 @@ touching, < -width: the secondary ended behind the main), by the kind of contact
 
 Then the objects beside a push, in its paddle's span and travel (transition.dc's beside_paddle/4,
 not ahead/2) that the paddle's end passed: how many moved, and where they ended against the line
-where their back face is level with the paddle's end (the fit of transition.dc's swept/1).
+where their back face is level with the paddle's end, and how far aside (away from the object, cm)
+they went: the fit of transition.dc's swept_to/1 and of its sideways spread.
 
 Footprints are the catalogue's mean per shape, as transition.dc's footprint/3; paddle spans are
 transition.dc's paddle_span/3.
@@ -78,9 +79,9 @@ def paddle_spans() -> dict[str, tuple[float, float]]:
             for m in re.findall(r"^paddle_span\((\w+), (-?[\d.]+), (-?[\d.]+)\)\.", text, re.M)}
 
 
-def swept(rows, fp, spans) -> list[tuple[bool, float]]:
-    """(moved > 1.5 cm, final y minus the paddle-line centre) of every object beside a push whose
-    paddle's end passed it."""
+def swept(rows, fp, spans) -> list[tuple[bool, float, float]]:
+    """(moved > 1.5 cm, final y minus the paddle-line centre, x displacement away from the object) of
+    every object beside a push whose paddle's end passed it."""
     out = []
     for r in rows:
         eff = r.observed(True)
@@ -98,7 +99,8 @@ def swept(rows, fp, spans) -> list[tuple[bool, float]]:
         line = ym + eff["displY_main"] - dm / 2 + ds / 2  # its centre with its back face at the paddle's end
         if line <= ys:
             continue  # the paddle's end stopped short of its back face
-        out.append((bool(np.hypot(eff["displX_sec"], eff["displY_sec"]) > 1.5), ys + eff["displY_sec"] - line))
+        away = eff["displX_sec"] * (1.0 if xs > xm else -1.0)
+        out.append((bool(np.hypot(eff["displX_sec"], eff["displY_sec"]) > 1.5), ys + eff["displY_sec"] - line, away))
     return out
 
 
@@ -125,15 +127,17 @@ def main(argv=None) -> int:
             print(f"| {action} | {kind} | {g.size} | {int((g < -PASSED_CM).sum())} | "
                   f"{int((np.abs(g) <= 0.5).sum())} | {p10:.2f} | {p50:.2f} | {p90:.2f} |")
     sw = swept(rows, fp, paddle_spans())
-    moved = np.array([m for m, _ in sw])
-    end = np.array([e for _, e in sw])
+    moved = np.array([m for m, _, _ in sw])
+    end = np.array([e for _, e, _ in sw])
+    aside = np.array([a for _, _, a in sw])
     print()
     print("Beside a push, passed by the paddle's end: final y minus where its back face is level with it, cm")
-    print("| n | moved (> 1.5 cm) | mean | sd | 10% | median | 90% |")
-    print("|---|---|---|---|---|---|---|")
+    print("| n | moved (> 1.5 cm) | mean | sd | 10% | median | 90% | aside: mean | sd |")
+    print("|---|---|---|---|---|---|---|---|---|")
     if sw:
         p10, p50, p90 = np.percentile(end, [10, 50, 90])
-        print(f"| {len(sw)} | {int(moved.sum())} | {end.mean():.2f} | {end.std():.2f} | {p10:.2f} | {p50:.2f} | {p90:.2f} |")
+        print(f"| {len(sw)} | {int(moved.sum())} | {end.mean():.2f} | {end.std():.2f} | {p10:.2f} | {p50:.2f} | "
+              f"{p90:.2f} | {aside.mean():.2f} | {aside.std():.2f} |")
     return 0
 
 

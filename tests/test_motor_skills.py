@@ -272,7 +272,7 @@ def test_near_push_is_not_stopped_and_moves_its_object():
 
 def test_applicability_paddle_spans_match_the_pushing_hands(skills):
     # transition.dc's paddle_span/3 facts (the level paddle's reach across a push, from the object's
-    # centre in table x; the applicability's sweeps/1 and the model's swept/1 use them) against
+    # centre in table x; the applicability's sweeps/1 and the model's swept_to/1 use them) against
     # forward kinematics of the planned stroke's start.
     import re
 

@@ -93,7 +93,7 @@ def test_what_the_rule_leaves_to_the_clauses():
 def test_a_push_sweeps_what_lies_beside_it_in_the_paddles_travel():
     # a right-arm push's paddle reaches 11 cm to the object's -x side: o2, 8 cm to that side with its
     # back face 3 cm in front of o1's, is carried forward, its back face about level with o1's after
-    # the push (50 - 8.5 / 2) or beyond (swept/1: mean 1.87 cm, sd 6.35); o3 on the +x side, out of
+    # the push (50 - 8.5 / 2) or beyond (swept_to/1: mean 1.87 cm, sd 6.35); o3 on the +x side, out of
     # the paddle's 3 cm there, and o4 beyond the paddle's travel stay.
     objs = [("o1", "sprism_a", 0.0, 30.0), ("o2", "sprism_a", -8.0, 33.0), ("o3", "sprism_a", 8.0, 33.0),
             ("o4", "sprism_a", -30.0, 60.0)]
@@ -111,5 +111,5 @@ def test_a_push_sweeps_what_lies_beside_it_in_the_paddles_travel():
     for oid, y0 in (("o3", 33.0), ("o4", 60.0)):
         y, _ = eng.get(ps, f"coordY({oid}):t")
         assert np.all(y == y0), oid
-    x2, _ = eng.get(ps, "coordX(o2):t")
-    assert np.all(x2 == -8.0)
+    x2, _ = eng.get(ps, "coordX(o2):t")  # and a little aside: sd 2.43 cm
+    assert x2.mean() == pytest.approx(-8.0, abs=0.1) and x2.std() == pytest.approx(2.43, abs=0.1)
