@@ -107,10 +107,12 @@ def test_settings_have_objects_in_front_and_behind():
 
 
 def test_model_world_recognition_is_accurate_and_reproducible(program):
+    # 12 settings: in one (setting 2) a left push's paddle sweeps the box beside the pushed one
+    # (transition.dc), both move forward, and the program reads it as the other's push
     recs = [trial(i, generate_setting(i, 6, 0), program, world="model", samples=200, noise=NoiseModel(),
-                  perception_noise_cm=0.0, seed=0) for i in range(6)]
+                  perception_noise_cm=0.0, seed=0) for i in range(12)]
     s = summarize_recognition(recs)
-    assert s["recognised"] == 6 and s["candidates_mean"] == 60
+    assert s["recognised"] == 12 and s["candidates_mean"] == 60
     assert s["object"]["accuracy"] >= 0.85 and s["action"]["accuracy"] >= 0.85 and s["both"]["accuracy"] >= 0.75
     again = trial(5, generate_setting(5, 6, 0), program, world="model", samples=200, noise=NoiseModel(),
                   perception_noise_cm=0.0, seed=0)
