@@ -41,10 +41,11 @@ DEFAULT_HORIZON = 4
 DEFAULT_PLANNER = PLANNERS[0]
 # The open-loop search (planning/sequence_search.plan_open_loop) counts a first action that sweeps
 # a neighbour (Domain.sweeping: planning/applicability.dc's sweeps/1) this much worse when it
-# chooses the best, its Q being what the model predicts: the model does not know where the
-# neighbour goes, and in physics 70 of 102 such pushes moved one where it did not predict (a replan,
-# often an action more). Half an action: an alternative as good or nearly is taken, a sweep that
-# saves a whole action is not given up. Algorithm 1 (``plan``) only reports them: its Q under the
+# chooses the best, its Q being what the model predicts: the model knows only roughly where the
+# neighbour goes (transition.dc's swept_to/1, sd 6 cm), and in physics, before it said so at all, 70
+# of 102 such pushes moved one where it did not predict (a replan, often an action more); the
+# penalty was kept when the sweep entered the model (not measured apart since). Half an action: an
+# alternative as good or nearly is taken, a sweep that saves a whole action is not given up. Algorithm 1 (``plan``) only reports them: its Q under the
 # uniform default policy separates first actions by less than that (with the penalty its
 # model-world success fell from 114 to 108 of 120: docs/benchmarks.md).
 SWEEP_PENALTY = 0.5
