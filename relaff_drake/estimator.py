@@ -12,12 +12,19 @@ affordance program (the state transition plus the learned clauses). One step of 
    compared with the densities of samples
    drawn from that same distribution; the fraction of samples that are less likely than the
    observation is a p-value, and the effect counts as predicted when it is >= ``alpha``;
-3. weight: Gaussian perception likelihood N(z; x, sigma^2 I) with each ObservedObject's sigma_cm.
-   An object not seen (missed detection) adds nothing: it keeps its prediction. An object whose
+3. weight: Gaussian perception likelihood N(z; x, sigma^2 I) with each ObservedObject's sigma_cm,
+   object by object (a factored filter: each object's coordinates are weighted and resampled by
+   its own observation). Weighting the joint state by all observations at once left six-object
+   beliefs with an effective sample size of a few particles (median 15 of 1000 after an action in
+   the physics evaluation, below 2 in one step of ten), and an object's belief then sat on the
+   one particle that fitted the others best, 0.5-0.7 cm off its sighting with a spread of 0.15 cm:
+   two goals believed reached that were not. The objects' correlations that a step creates (a box
+   pushed ahead of another) are given up; the sightings pin each object far closer than they.
+   An object not seen (missed detection) keeps its prediction. An object whose
    effect the model did not predict is re-initialised around its observation instead (the model's
    particles hold no mass there; weighting by it would collapse the set onto one particle);
-4. resample (systematic) and jitter the coordinates by a small kernel (a regularised particle
-   filter: without it, objects that did not move keep only a handful of distinct values).
+4. resample (systematic, per object) and jitter the coordinates by a small kernel (a regularised
+   particle filter: without it, objects that did not move keep only a handful of distinct values).
 
 The likelihood is computed here in numpy rather than as DC observation clauses because each
 snapshot brings its own sigma per object; the transition is the program's own. All randomness comes
@@ -90,7 +97,8 @@ class Belief:
         step: how many actions have been folded in (0 after the first snapshot).
         action: the action folded in by this update (None for the first snapshot).
         effect_predicted: every seen object's effect had p-value >= alpha (None on the first snapshot).
-        ess: the effective sample size of the weights before resampling.
+        ess: the effective sample size of the weights before resampling: the smallest of the
+            objects' (each is weighted by its own sighting); the particle count when none was.
         update_id: a counter that grows with every update (systems use it to see a new belief).
         command_id: the executor command whose effect this belief includes (-1: none).
         model_key: names the model the particles belong to (ParticleFilter.model_key).
@@ -257,8 +265,8 @@ class ParticleFilter:
         ps = belief.particles if action is None else self.predict(belief, action, rng)
         obs = self._by_id(observations)
         uniform = np.full(self.n, 1.0 / self.n)
-        value = ps.value.copy()
-        logw = np.zeros(self.n)
+        value, defined = ps.value.copy(), ps.defined.copy()
+        ess = float(self.n)
         pvalues, notes = {}, []
         for oid, o in obs.items():
             s = _sigma(o)
@@ -272,12 +280,14 @@ class ParticleFilter:
                 value[ry] = o.y + rng.normal(0.0, s, self.n)
                 notes.append(unpredicted_note(oid, o.x, o.y, action, pvalues[oid]))
                 continue
-            logw += -0.5 * ((pred - z) ** 2).sum(axis=1) / s**2
-        w = np.exp(logw - logw.max())
-        w /= w.sum()
-        ess = float(1.0 / np.sum(w**2))
-        idx = systematic_resample(w, rng)
-        ps = ParticleSet(ps.t, value[:, idx], ps.defined[:, idx], np.zeros(self.n))
+            logw = -0.5 * ((pred - z) ** 2).sum(axis=1) / s**2
+            w = np.exp(logw - logw.max())
+            w /= w.sum()
+            ess = min(ess, float(1.0 / np.sum(w**2)))
+            idx = systematic_resample(w, rng)
+            for r in (rx, ry):
+                value[r], defined[r] = value[r][idx], defined[r][idx]
+        ps = ParticleSet(ps.t, value, defined, np.zeros(self.n))
         self._jitter(ps, rng)
         missed = [oid for oid in self.ids if oid not in obs]
         if missed:

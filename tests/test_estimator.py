@@ -152,3 +152,22 @@ def test_predictive_pvalue():
     w = np.full(500, 1 / 500)
     assert predictive_pvalue(samples, w, np.array([0.2, -0.1]), 0.5, rng) > 0.5
     assert predictive_pvalue(samples, w, np.array([6.0, 0.0]), 0.5, rng) < 0.01
+
+
+def test_each_object_is_weighted_by_its_own_sighting():
+    # Six objects, each believed within sd 1 cm, each seen with sd 0.25 cm about 1 cm from its
+    # belief. Weighted jointly, 1000 particles would keep an effective sample of about one (twelve
+    # coordinates, each of which only a few in a hundred particles fit) and put every object where
+    # that particle is; weighted object by object, each belief is the Gaussian product of its own
+    # prediction and sighting: mean 0.94 of the way to the sighting, sd 0.24 cm.
+    objs = [(f"o{i}", -25.0 + 10 * i, 40.0 + (i % 2) * 15) for i in range(1, 7)]
+    pf = make_filter(objs)
+    rng = np.random.default_rng(3)
+    b = pf.initialize([seen(oid, x, y, sigma=1.0) for oid, x, y in objs], rng)
+    b = pf.update(b, None, [seen(oid, x + 1.0, y - 1.0, sigma=0.25) for oid, x, y in objs], rng)
+    assert b.ess > 30
+    k = 1.0 / (1.0 + 0.25**2)  # the posterior's share of the way from the belief to the sighting
+    for oid, x, y in objs:
+        mx, my = b.mean(oid)
+        assert mx == pytest.approx(x + k, abs=0.08) and my == pytest.approx(y - k, abs=0.08), oid
+        assert np.sqrt(b.objects[oid].cov[0, 0]) == pytest.approx(np.sqrt(0.25**2 * k), abs=0.05), oid
