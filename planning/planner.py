@@ -45,9 +45,10 @@ DEFAULT_PLANNER = PLANNERS[0]
 # neighbour goes (transition.dc's swept_to/1, sd 6 cm), and in physics, before it said so at all, 70
 # of 102 such pushes moved one where it did not predict (a replan, often an action more); the
 # penalty was kept when the sweep entered the model (not measured apart since). Half an action: an
-# alternative as good or nearly is taken, a sweep that saves a whole action is not given up. Algorithm 1 (``plan``) only reports them: its Q under the
-# uniform default policy separates first actions by less than that (with the penalty its
-# model-world success fell from 114 to 108 of 120: docs/benchmarks.md).
+# alternative as good or nearly is taken, a sweep that saves a whole action is not given up.
+# Algorithm 1 (``plan``) only reports them: its Q under the uniform default policy separates first
+# actions by less than that (with the penalty its model-world success fell from 114 to 108 of 120:
+# docs/benchmarks.md).
 SWEEP_PENALTY = 0.5
 
 

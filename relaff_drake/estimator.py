@@ -16,7 +16,7 @@ affordance program (the state transition plus the learned clauses). One step of 
    object by object (a factored filter: each object's coordinates are weighted and resampled by
    its own observation). Weighting the joint state by all observations at once left six-object
    beliefs with an effective sample size of a few particles (median 15 of 1000 after an action in
-   the physics evaluation, below 2 in one step of ten), and an object's belief then sat on the
+   the physics evaluation, below 2 in one six-object step of ten), and an object's belief sat on the
    one particle that fitted the others best, 0.5-0.7 cm off its sighting with a spread of 0.15 cm:
    two goals believed reached that were not. The objects' correlations that a step creates (a box
    pushed ahead of another) are given up; the sightings pin each object far closer than they.

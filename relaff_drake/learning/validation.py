@@ -114,8 +114,8 @@ def predict(model_path: str | Path, rows: list[ExplorationRow], n_samples: int, 
 
 
 def _is_effect(clause) -> bool:
-    """An affordance clause: a displacement under an action (not transition.dc's contact rules,
-    which apply to any tap or push but only move what some displacement moves)."""
+    """An affordance clause: a displacement under an action. transition.dc's contact and sweep
+    clauses apply to any tap or push, so they do not make a program model an action."""
     from relaff_drake.dc.terms import Struct
 
     return clause.key in (("displX", 1), ("displY", 1)) and any(
