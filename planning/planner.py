@@ -39,17 +39,6 @@ DEFAULT_HORIZON = 4
 # planning/sequence_search.py (Q from each first action's best continuation, not a random one).
 # The names are the harness's (relaff_drake/evaluation/records.py), so the CLI and the loops agree.
 DEFAULT_PLANNER = PLANNERS[0]
-# The open-loop search (planning/sequence_search.plan_open_loop) counts a first action that sweeps
-# a neighbour (Domain.sweeping: planning/applicability.dc's sweeps/1) this much worse when it
-# chooses the best, its Q being what the model predicts: the model knows only roughly where the
-# neighbour goes (transition.dc's swept_to/1, sd 6 cm), and in physics, before it said so at all, 70
-# of 102 such pushes moved one where it did not predict (a replan, often an action more); the
-# penalty was kept when the sweep entered the model (not measured apart since). Half an action: an
-# alternative as good or nearly is taken, a sweep that saves a whole action is not given up.
-# Algorithm 1 (``plan``) only reports them: its Q under the uniform default policy separates first
-# actions by less than that (with the penalty its model-world success fell from 114 to 108 of 120:
-# docs/benchmarks.md).
-SWEEP_PENALTY = 0.5
 
 
 @dataclass
@@ -58,9 +47,8 @@ class PlanResult:
 
     Attributes:
         q: first action -> Q estimate (in the domain's action order).
-        best: the argmax of Q (the open-loop search: less SWEEP_PENALTY for a first action in
-            ``sweeping``); among equal values the one with the higher p_goal, then the first in
-            action order; None without applicable actions.
+        best: the argmax of Q; among equal values the one with the higher p_goal, then the first
+            in action order; None without applicable actions.
         p_goal: P(goal holds within the horizon | best first action, then the uniform default policy);
             None without applicable actions. The closed loop replans after every action, so it
             usually does better than this.
@@ -117,11 +105,6 @@ def start_particles(domain: Domain, start: ParticleSet | None, rng: np.random.Ge
     """The start state as particles: the scene's (one particle) or a belief's."""
     return domain.engine.prior(1, rng) if start is None else start
 
-
-def sweep_penalties(domain: Domain, ps0: ParticleSet, rng) -> np.ndarray:
-    """(n_actions,) what each first action's Q loses when the best is chosen (SWEEP_PENALTY for one
-    that sweeps a neighbour in the start state, else 0)."""
-    return SWEEP_PENALTY * domain.sweeping(ps0, rng)
 
 
 def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DEFAULT_EPISODES,

@@ -42,7 +42,7 @@ import numpy as np
 from relaff_drake.dc import ParticleSet
 
 from planning.domain import Domain
-from planning.planner import PlanResult, start_particles, sweep_penalties
+from planning.planner import PlanResult, start_particles
 
 DEFAULT_SAMPLES = 8
 DEFAULT_THRESHOLD = 0.5
@@ -200,8 +200,8 @@ def plan_open_loop(domain: Domain, start=None, *, horizon: int = 4, samples: int
     -(d + 1) too. The ``rerank`` best sequences are then re-estimated on ``rerank_samples`` fresh
     particles each; Q(a0) is the best re-estimated return among a0's sequences (the search's own
     estimate for a first action none of whose sequences was re-estimated), p_goal that sequence's
-    probability of reaching the goal. The best first action is the argmax of Q less
-    planning.planner.SWEEP_PENALTY for one that sweeps a neighbour, then of p_goal.
+    probability of reaching the goal. The best first action is the argmax of Q, then of p_goal; the
+    first actions that sweep a neighbour (Domain.sweeping) are reported, as Algorithm 1 does.
 
     Args:
         domain, start, rng: as for planning.planner.plan.
@@ -251,11 +251,11 @@ def plan_open_loop(domain: Domain, start=None, *, horizon: int = 4, samples: int
             plan_of[name] = tuple(domain.actions[c] for c in seq)
     order = [domain.actions[c] for c in sorted(best_by_first)]  # the domain's action order
     q = {a: q[a] for a in order}
-    penalty = dict(zip(domain.actions, sweep_penalties(domain, ps0, rng).tolist()))
-    best = max((a for a in order if a in p_by), key=lambda a: (q[a] - penalty[a], p_by[a]))
+    sweeps = dict(zip(domain.actions, domain.sweeping(ps0, rng).tolist()))
+    best = max((a for a in order if a in p_by), key=lambda a: (q[a], p_by[a]))
     return PlanResult(q, best, p_by[best], p_by, se, goal_holds, time.perf_counter() - t0,
                       episodes=samples, horizon=horizon, plan=plan_of[best],
-                      sweeping=tuple(a for a in order if penalty[a] > 0))
+                      sweeping=tuple(a for a in order if sweeps[a]))
 
 
 def _reestimate(domain: Domain, ps0: ParticleSet, sequences: list[tuple[int, ...]], horizon: int,

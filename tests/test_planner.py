@@ -265,28 +265,22 @@ def _applicable_at_start(objects):
     return {a for a, ok in zip(names, mask.all(axis=0)) if ok}
 
 
-def test_the_search_prefers_a_first_action_nearly_as_good_to_one_that_sweeps(tmp_path):
-    from planning.planner import SWEEP_PENALTY, plan_with
+def test_both_planners_report_the_first_actions_that_sweep_and_choose_by_q(tmp_path):
+    # The model predicts where a swept box goes (transition.dc's swept_to/1), so Q already holds
+    # what a sweep costs: sweeps(A):t only marks the Q table.
+    from planning.planner import plan_with
 
-    assert 0 < SWEEP_PENALTY < 1
-    # y > 50: either push gets there in one action (Q = -1 both); the right one sweeps
+    # y > 50: either push gets there in one action (Q = -1 both); the right one sweeps; the tie goes
+    # to the first in action order, as without the sweeps clause
     sweeps_right = "sweeps(push(O, right, 25)):t := usable(O):t."
-    d = make_domain(tmp_path, "goal:t := coordY(o1):t ~= Y, Y > 50.", extra=sweeps_right)
-    r = plan_with("search", d, horizon=3, rng=0)
-    assert r.q["push(o1,right,25)"] == r.q["push(o1,left,25)"] == -1.0
-    assert r.best == "push(o1,left,25)" and r.sweeping == ("push(o1,right,25)",)
-    assert "sweeps a neighbour" in q_table(r)
-    # without the sweeps clause the tie goes to the first in action order
+    for planner, kw in (("search", {}), ("flat", {"episodes": 20})):
+        d = make_domain(tmp_path, "goal:t := coordY(o1):t ~= Y, Y > 50.", extra=sweeps_right)
+        r = plan_with(planner, d, horizon=3, rng=0, **kw)
+        assert r.q["push(o1,right,25)"] == r.q["push(o1,left,25)"] == -1.0, planner
+        assert r.best == "push(o1,right,25)" and r.sweeping == ("push(o1,right,25)",), planner
+        assert "sweeps a neighbour" in q_table(r)
     assert plan_with("search", make_domain(tmp_path, "goal:t := coordY(o1):t ~= Y, Y > 50."),
-                     horizon=3, rng=0).best == "push(o1,right,25)"
-    # x > 15: the sweeping right tap saves a whole action on anything else: it stays the best
-    d = make_domain(tmp_path, "goal:t := coordX(o1):t ~= X, X > 15.", extra="sweeps(tap(O, right, 10)):t := usable(O):t.")
-    r = plan_with("search", d, horizon=4, rng=0)
-    assert r.best == "tap(o1,right,10)" and r.sweeping == ("tap(o1,right,10)",)
-    # Algorithm 1 reports the sweep and chooses by Q alone
-    d = make_domain(tmp_path, "goal:t := coordY(o1):t ~= Y, Y > 50.", extra=sweeps_right)
-    r = plan_with("flat", d, episodes=20, horizon=3, rng=0)
-    assert r.best == "push(o1,right,25)" and r.sweeping == ("push(o1,right,25)",)
+                     horizon=3, rng=0).sweeping == ()
 
 
 def test_a_tap_needs_room_for_the_hand_beside_the_object():
