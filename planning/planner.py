@@ -106,7 +106,6 @@ def start_particles(domain: Domain, start: ParticleSet | None, rng: np.random.Ge
     return domain.engine.prior(1, rng) if start is None else start
 
 
-
 def plan(domain: Domain, start: ParticleSet | None = None, *, episodes: int = DEFAULT_EPISODES,
          horizon: int = DEFAULT_HORIZON, rng: np.random.Generator | int = 0,
          p_goal_all: bool = False, first_actions=None) -> PlanResult:
