@@ -1,5 +1,5 @@
 """models/affordances/transition.dc, the hand-checked state transition every learned program
-includes: frame rules, and boxes that do not pass through one another."""
+includes: frame rules, boxes that do not pass through one another, sweeping paddles."""
 
 from pathlib import Path
 
