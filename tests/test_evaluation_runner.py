@@ -149,7 +149,7 @@ def test_dask_local_cluster_matches_process_pool(scenes, tmp_path):
 def test_ctrl_c_on_a_pool_run_keeps_finished_episodes_and_resume_completes(tmp_path):
     """A user's Ctrl-C on `relaff eval` with the process pool; then the same command with --resume."""
     env = {**os.environ, "PYTHONPATH": f"{HERE}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
-           "RELAFF_TEST_EPISODE_S": "1.0"}  # 12 episodes, 2 workers: 6 s, time to interrupt under load
+           "RELAFF_TEST_EPISODE_S": "0.4"}
     subprocess.run([sys.executable, "-m", "relaff_drake.cli", "scenes", "--goals", "1,4", "--objects", "2,3",
                     "--configs", "3", "--out", str(tmp_path / "list.json")], check=True, env=env,
                    capture_output=True)
