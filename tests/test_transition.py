@@ -22,14 +22,19 @@ displY(M):t ~ val(20) := action(push(M, right, 20)).
 """
 
 
-def after(objects, action, secondary="", engine=VectorEngine):
-    """The coordinates (x, y) of every object after ``action``."""
+def stepped(objects, action, secondary="", engine=VectorEngine, n=3):
+    """(engine, particles, generator): ``n`` particles of the scene after ``action``."""
     p = Program.from_text(EFFECTS.format(secondary=secondary))
     p.add_scene(parse_scene({"frame": "table", "objects": [
         {"id": i, "model": m, "x": x, "y": y} for i, m, x, y in objects]}, "<test scene>"))
     eng = engine(p)
     rng = np.random.default_rng(0)
-    ps = eng.step(eng.prior(3, rng), action, rng)
+    return eng, eng.step(eng.prior(n, rng), action, rng), rng
+
+
+def after(objects, action, secondary="", engine=VectorEngine):
+    """The coordinates (x, y) of every object after ``action``."""
+    eng, ps, rng = stepped(objects, action, secondary, engine)
     out = {}
     for oid, *_ in objects:
         vals = []
@@ -97,12 +102,7 @@ def test_a_push_sweeps_what_lies_beside_it_in_the_paddles_travel():
     # the paddle's 3 cm there, and o4 beyond the paddle's travel stay.
     objs = [("o1", "sprism_a", 0.0, 30.0), ("o2", "sprism_a", -8.0, 33.0), ("o3", "sprism_a", 8.0, 33.0),
             ("o4", "sprism_a", -30.0, 60.0)]
-    p = Program.from_text(EFFECTS.format(secondary=""))
-    p.add_scene(parse_scene({"frame": "table", "objects": [
-        {"id": i, "model": m, "x": x, "y": y} for i, m, x, y in objs]}, "<test scene>"))
-    eng = VectorEngine(p)
-    rng = np.random.default_rng(0)
-    ps = eng.step(eng.prior(20_000, rng), "push(o1,right,20)", rng)
+    eng, ps, _ = stepped(objs, "push(o1,right,20)", n=20_000)
     y2, _ = eng.get(ps, "coordY(o2):t")
     level = 50.0 - 8.5 / 2 + 8.5 / 2  # its centre with its back face level with o1's
     assert np.mean(y2 > 33.0 + 1.5) > 0.99
