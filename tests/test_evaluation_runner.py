@@ -156,8 +156,12 @@ def test_ctrl_c_on_a_pool_run_keeps_finished_episodes_and_resume_completes(tmp_p
     cmd = [sys.executable, "-m", "relaff_drake.cli", "eval", "--scenes", str(tmp_path / "list.json"),
            "--episode-fn", "evaluation_loops:paced_loop", "--workers", "2", "--no-progress",
            "--out", str(tmp_path / "run")]
+    # A shell starts background jobs with SIGINT ignored, and Python keeps an inherited SIG_IGN, so
+    # under `pytest &` (or a CI runner that does so) the Ctrl-C would never arrive. Give the child
+    # the default a terminal's foreground job has.
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            start_new_session=True)
+                            start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     log = tmp_path / "run" / "episodes.jsonl"
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and len(read_records(log)) < 3:
