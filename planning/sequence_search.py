@@ -24,8 +24,9 @@ Two uses:
   within the action budget with its own action spaces (reachability, occlusion) and learned effects.
 - `plan_open_loop`: a planner beside Algorithm 1 (``--planner search``). Q(s0, a0) is the mean return
   of the best open-loop continuation of a0 found by the search, instead of the uniform default
-  policy's: -E[min(T, d + 1)] along that sequence. The closed loop replans after every action, so an
-  open-loop plan is only ever used for its first action. Because the search takes a maximum over
+  policy's: -T when the goal first holds after T actions; a miss scores Algorithm 1's -(d + 1) less
+  MISS_PENALTY, so that a surer plan beats a quicker one. The closed loop replans after every
+  action, so an open-loop plan is only ever used for its first action. Because the search takes a maximum over
   many sequences of a few samples each, the best few sequences are re-estimated on fresh samples
   before one is chosen (otherwise a lucky 8-sample estimate wins).
 
@@ -50,6 +51,14 @@ DEFAULT_MAX_SEQUENCES = 100_000
 # plan_open_loop: how many of the best sequences are re-estimated, and on how many samples each
 RERANK_SEQUENCES = 32
 RERANK_SAMPLES = 200
+# What plan_open_loop takes off the -(d + 1) return of a sequence that misses the goal, in actions.
+# With the paper's return (0) a quicker plan wins over a surer one: two actions that succeed with
+# p = .9 score -2.3, three that surely do -3, and the first fails the episode one time in ten.
+# Success is what the evaluation counts first; at 20, one percentage point of p_goal is worth a
+# fifth of an action. Measured in the model world (docs/benchmarks.md, session 7): on the ten
+# hardest scenes of eval/paper.json, 20 fresh seeds each, success 0 -> 169/200, 8 -> 189,
+# 20 -> 188, 100 -> 190, for 0.1-0.25 more actions an episode.
+MISS_PENALTY = 20.0
 
 
 @dataclass(frozen=True)
@@ -188,16 +197,17 @@ def shortest_plan(domain: Domain, start=None, *, depth: int = 4, samples: int = 
 
 def plan_open_loop(domain: Domain, start=None, *, horizon: int = 4, samples: int = DEFAULT_SAMPLES,
                    max_sequences: int = DEFAULT_MAX_SEQUENCES, rerank: int = RERANK_SEQUENCES,
-                   rerank_samples: int = RERANK_SAMPLES, rng: np.random.Generator | int = 0,
-                   first_actions=None) -> PlanResult:
+                   rerank_samples: int = RERANK_SAMPLES, miss_penalty: float = MISS_PENALTY,
+                   rng: np.random.Generator | int = 0, first_actions=None) -> PlanResult:
     """One planning step by open-loop search: Q(a0) = the return of a0's best continuation.
 
     Every applicable sequence of up to ``horizon`` actions is followed on ``samples`` particles; its
-    return is -E[min(T, d + 1)] (T: actions until the goal first holds), the d + 1 rewards r_0 .. r_d
-    of Algorithm 1's line 4: a sequence that reaches the goal with its d-th action (-d) beats one that
-    never does (-(d + 1)), which matters when the budget is d. (planning/planner.py sums d rewards and
-    breaks that tie by p_goal instead.) A sequence shorter than d that has not reached the goal pays
-    -(d + 1) too. The ``rerank`` best sequences are then re-estimated on ``rerank_samples`` fresh
+    return on a particle is -T when the goal first holds after T actions, and -(d + 1) -
+    ``miss_penalty`` when it never does. With ``miss_penalty`` 0 these are the d + 1 rewards r_0 ..
+    r_d of Algorithm 1's line 4, -E[min(T, d + 1)]: a sequence that reaches the goal with its d-th
+    action (-d) beats one that never does, which matters when the budget is d. (planning/planner.py
+    sums d rewards and breaks that tie by p_goal instead.) The default penalty puts success before
+    speed (MISS_PENALTY). A sequence shorter than d that has not reached the goal misses too. The ``rerank`` best sequences are then re-estimated on ``rerank_samples`` fresh
     particles each; Q(a0) is the best re-estimated return among a0's sequences (the search's own
     estimate for a first action none of whose sequences was re-estimated), p_goal that sequence's
     probability of reaching the goal. The best first action is the argmax of Q, then of p_goal; the
@@ -208,6 +218,7 @@ def plan_open_loop(domain: Domain, start=None, *, horizon: int = 4, samples: int
         horizon: d, the longest sequence.
         samples, max_sequences: as for shortest_plan.
         rerank, rerank_samples: how many sequences are re-estimated, on how many particles.
+        miss_penalty: what a miss costs beyond -(d + 1), in actions (0: the paper's return).
         first_actions: consider only these first actions (texts).
     Returns:
         A PlanResult (q, best, p_goal, the re-estimated p_goal of each first action's best sequence in
@@ -229,7 +240,7 @@ def plan_open_loop(domain: Domain, start=None, *, horizon: int = 4, samples: int
             prefixes, t_reach = prefixes[keep], t_reach[keep]
             if prefixes.shape[0] == 0:
                 break
-        ret = -t_reach.mean(axis=1)
+        ret = _returns(t_reach, horizon, miss_penalty).mean(axis=1)
         for c in np.unique(prefixes[:, 0]):
             v = float(ret[prefixes[:, 0] == c].max())
             best_by_first[int(c)] = max(v, best_by_first.get(int(c), -np.inf))
@@ -240,7 +251,7 @@ def plan_open_loop(domain: Domain, start=None, *, horizon: int = 4, samples: int
 
     candidates.sort(key=lambda c: -c[0])
     chosen = list(dict.fromkeys(seq for _, seq in candidates))[:rerank]
-    rets, reached = _reestimate(domain, ps0, chosen, horizon, rerank_samples, rng)
+    rets, reached = _reestimate(domain, ps0, chosen, horizon, rerank_samples, rng, miss_penalty)
     q = {domain.actions[c]: v for c, v in best_by_first.items()}
     p_by, se, plan_of = {}, {}, {}
     for seq, r, p in sorted(zip(chosen, rets, reached), key=lambda t: -t[1].mean()):
@@ -258,8 +269,13 @@ def plan_open_loop(domain: Domain, start=None, *, horizon: int = 4, samples: int
                       sweeping=tuple(a for a in order if sweeps[a]))
 
 
+def _returns(t_reach: np.ndarray, horizon: int, miss_penalty: float) -> np.ndarray:
+    """Each particle's return: -T where the goal first held after T actions, else the miss's."""
+    return np.where(t_reach <= horizon, -t_reach, -(horizon + 1 + miss_penalty)).astype(float)
+
+
 def _reestimate(domain: Domain, ps0: ParticleSet, sequences: list[tuple[int, ...]], horizon: int,
-                samples: int, rng) -> tuple[list[np.ndarray], list[np.ndarray]]:
+                samples: int, rng, miss_penalty: float = 0.0) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Returns and goal indicators of each sequence on ``samples`` fresh particles, all sequences in
     one particle array. As in the search, a particle on which the sequence's next action is not
     applicable reaches nothing more."""
@@ -278,8 +294,8 @@ def _reestimate(domain: Domain, ps0: ParticleSet, sequences: list[tuple[int, ...
         moved, stuck[idx], t_reach[idx] = _follow(domain, before, cols[idx], app[np.arange(idx.size), cols[idx]],
                                                   stuck[idx], t_reach[idx], level, horizon, rng)
         ps = _scatter(ps, idx, moved)
-    ret = -t_reach
-    return ([ret[seq_of == i].astype(float) for i in range(n)],
+    ret = _returns(t_reach, horizon, miss_penalty)
+    return ([ret[seq_of == i] for i in range(n)],
             [(t_reach[seq_of == i] <= horizon) for i in range(n)])
 
 

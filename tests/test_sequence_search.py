@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from planning.planner import plan_with
-from planning.sequence_search import plan_open_loop, shortest_plan
+from planning.sequence_search import MISS_PENALTY, plan_open_loop, shortest_plan
 from relaff_drake.cli import main
 from relaff_drake.evaluation.runner import RunConfig
 from relaff_drake.errors import UserError
@@ -67,24 +67,32 @@ def test_a_sequence_that_passed_by_luck_is_caught_by_its_re_estimate(tmp_path, m
 
 
 def test_open_loop_q_is_the_best_continuations_return(tmp_path):
-    # Q = -E[min(T, d + 1)]: the push that strands the object never reaches the goal: -(d + 1)
+    # Q = -T: the push that strands the object never reaches the goal: -(d + 1) - MISS_PENALTY
     d = make_domain(tmp_path, X_ABOVE_15)
     r = plan_open_loop(d, horizon=4, rng=0)
-    assert r.q == {"tap(o1,right,10)": -2.0, "push(o1,right,25)": -3.0, "push(o1,left,25)": -5.0}
+    assert r.q == {"tap(o1,right,10)": -2.0, "push(o1,right,25)": -3.0, "push(o1,left,25)": -5.0 - MISS_PENALTY}
     assert r.best == "tap(o1,right,10)" and r.p_goal == 1.0
     assert r.plan[:2] == ("tap(o1,right,10)", "tap(o1,right,10)")
     restricted = plan_open_loop(d, horizon=4, rng=0, first_actions=["push(o1,right,25)"])
     assert list(restricted.q) == ["push(o1,right,25)"] and restricted.best == "push(o1,right,25)"
 
 
-def test_open_loop_weighs_a_coin_against_two_sure_steps(tmp_path, monkeypatch):
-    # horizon 2. Two coins: the goal after 1 action with p .5, after 2 with p .25, never (-3) with
-    # p .25: Q = -1.75. Two right taps: -2 surely. A coin then a right tap: -(.5 * 1 + .5 * 3) = -2.
+def test_with_the_papers_return_a_quick_coin_beats_two_sure_steps(tmp_path, monkeypatch):
+    # horizon 2, miss_penalty 0. Two coins: the goal after 1 action with p .5, after 2 with p .25,
+    # never (-3) with p .25: Q = -1.75. Two right taps: -2 surely. A coin then a right tap: -2.
     d = coin_domain(tmp_path, monkeypatch)
-    r = plan_open_loop(d, horizon=2, rng=3, rerank_samples=4000)
+    r = plan_open_loop(d, horizon=2, rng=3, rerank_samples=4000, miss_penalty=0)
     assert r.best == "tap(o1,left,10)" and r.plan == ("tap(o1,left,10)", "tap(o1,left,10)")
     assert r.q[r.best] == pytest.approx(-1.75, abs=0.05) and r.p_goal == pytest.approx(0.75, abs=0.03)
     assert r.q["tap(o1,right,10)"] == -2.0
+
+
+def test_the_miss_penalty_puts_two_sure_steps_before_the_quick_coin(tmp_path, monkeypatch):
+    # the same choice by default: the coins miss one time in four, at -(3 + MISS_PENALTY)
+    d = coin_domain(tmp_path, monkeypatch)
+    r = plan_open_loop(d, horizon=2, rng=3, rerank_samples=4000)
+    assert r.best == "tap(o1,right,10)" and r.q[r.best] == -2.0 and r.p_goal == 1.0
+    assert r.q["tap(o1,left,10)"] == pytest.approx(-(0.5 * 1 + 0.25 * 2 + 0.25 * (3 + MISS_PENALTY)), abs=0.4)
 
 
 def test_plan_with_names_the_planner(tmp_path):
@@ -135,7 +143,7 @@ def test_a_particle_on_which_the_next_action_is_not_applicable_reaches_nothing_m
     monkeypatch.setattr(line_world, "LINE_WORLD", coin)
     # the goal: o1 beyond y = 50 (a right push from y = 30), not reachable by taps
     d = make_domain(tmp_path, "goal:t := coordY(o1):t ~= Y, Y > 50.", left_tap="true")
-    r = plan_open_loop(d, horizon=2, rng=0, rerank_samples=4000)
+    r = plan_open_loop(d, horizon=2, rng=0, rerank_samples=4000, miss_penalty=0)
     # the coin leaves x < 5 half of the time: then the push cannot follow, and the goal is missed
     assert r.best == "push(o1,right,25)" and r.q[r.best] == -1.0
     assert r.q["tap(o1,left,10)"] == pytest.approx(-(0.5 * 2 + 0.5 * 3), abs=0.06)
