@@ -1,0 +1,100 @@
+"""Closed-loop success in the model world for several settings of the search planner.
+
+    .venv/bin/python benchmarks/bench_search_variants.py --names g2_n6_c01,g2_n6_c08 --seeds 20 \
+        --variants miss_penalty=0 miss_penalty=20 miss_penalty=20,samples=16
+
+Every named scene of the list (all of them without --names) is run as a `relaff eval --world model
+--planner search` episode (planning/model_world.run_episode) on seeds seed0 .. seed0 + seeds - 1,
+once per variant: keyword arguments of planning/sequence_search.plan_open_loop (miss_penalty: what
+a sequence that misses the goal costs beyond -(d + 1); samples, rerank, rerank_samples). The same
+seeds for every variant, so the columns differ by the planner's settings and not by the scenes.
+Prints successes per scene and variant, the totals, the mean number of actions and the planning
+seconds an episode (the variant a worker runs first also pays for compiling each scene's domain).
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import multiprocessing
+import time
+
+import numpy as np
+
+import planning.sequence_search as sequence_search
+from planning import model_world
+from relaff_drake.evaluation.records import EpisodeOptions
+from relaff_drake.scene import load_scene_list
+
+_PLAN_OPEN_LOOP = sequence_search.plan_open_loop
+
+
+KNOBS = {"miss_penalty": float, "samples": int, "rerank": int, "rerank_samples": int}
+
+
+def variant(text: str) -> dict:
+    """'miss_penalty=20,samples=16' -> {"miss_penalty": 20.0, "samples": 16}"""
+    out = {}
+    for item in filter(None, text.split(",")):
+        key, _, value = item.partition("=")
+        if key not in KNOBS or not value:
+            raise argparse.ArgumentTypeError(f"{item!r}: expected KEY=VALUE with KEY one of {', '.join(KNOBS)}")
+        out[key] = KNOBS[key](value)
+    return out
+
+
+def episode(job: tuple[str, int, int, int, dict]) -> tuple[int, int, bool, int, float]:
+    scenes_path, index, seed, v, settings = job
+    # planning.planner.plan_with looks plan_open_loop up in its module at each call
+    sequence_search.plan_open_loop = functools.partial(_PLAN_OPEN_LOOP, **settings)
+    scene = load_scene_list(scenes_path)[index]
+    r = model_world.run_episode(scene, scene.goal, EpisodeOptions(seed=seed, world="model", perception="truth",
+                                                                  planner="search"))
+    return index, v, bool(r["success"]), len(r["actions"]), sum(r["plan_seconds"])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", default="eval/paper.json")
+    ap.add_argument("--names", help="comma-separated scene names (default: every scene of the list)")
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--seed0", type=int, default=2000)
+    ap.add_argument("--variants", type=variant, nargs="+", default=[{"miss_penalty": 0.0}, {}],
+                    help="plan_open_loop settings, e.g. miss_penalty=0 or samples=16,rerank=64 "
+                         "('' : the defaults)")
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args(argv)
+    scenes = load_scene_list(args.scenes)
+    names = args.names.split(",") if args.names else [s.name for s in scenes]
+    index = {s.name: i for i, s in enumerate(scenes)}
+    unknown = [n for n in names if n not in index]
+    if unknown:
+        ap.error(f"{args.scenes} has no scene named {', '.join(unknown)}")
+    jobs = [(args.scenes, index[n], args.seed0 + k, v, settings) for v, settings in enumerate(args.variants)
+            for n in names for k in range(args.seeds)]
+    t0 = time.monotonic()
+    with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
+        out = pool.map(episode, jobs, chunksize=1)
+    variants = range(len(args.variants))
+    won = {(i, v): 0 for i in index.values() for v in variants}
+    acts, secs = {v: [] for v in variants}, {v: [] for v in variants}
+    for i, v, ok, n, s in out:
+        won[i, v] += ok
+        acts[v].append(n)
+        secs[v].append(s)
+    print(f"{len(names)} scenes x {args.seeds} seeds ({args.seed0}..), model world, search planner; "
+          f"{time.monotonic() - t0:.0f} s\n")
+    heads = [",".join(f"{k}={x:g}" for k, x in settings.items()) or "defaults" for settings in args.variants]
+    print("| scene | " + " | ".join(heads) + " |")
+    print("|---|" + "---|" * len(heads))
+    for n in names:
+        print(f"| {n} | " + " | ".join(f"{won[index[n], v]}/{args.seeds}" for v in variants) + " |")
+    total = len(names) * args.seeds
+    print("| **all** | " + " | ".join(f"**{sum(won[index[n], v] for n in names)}/{total}**" for v in variants) + " |")
+    print("| mean actions | " + " | ".join(f"{np.mean(acts[v]):.2f}" for v in variants) + " |")
+    print("| planning s an episode | " + " | ".join(f"{np.mean(secs[v]):.2f}" for v in variants) + " |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
