@@ -55,6 +55,13 @@ MIN_SIGMA_CM = 0.2
 # that moved less than ~1.5 cm (the learner's "moved" threshold, 3.03 sigma = the 2-D 1% radius)
 # still counts as predicted, as in exploration, however precise the perception.
 EFFECT_KERNEL_MIN_CM = 0.5
+# The transition model's own error (cm): after an action, each object's coordinates are the
+# program's prediction plus N(0, PROCESS_NOISE_CM^2) per axis, the spread the effect check allows.
+# The program's bounds (a struck box ends no nearer than touching: max/min in transition.dc) have no
+# spread of their own, and without this term a sighting beyond such a bound could not pull the
+# belief past it: in the physics evaluation an episode (g4_n3_c00, session 7) stopped on a goal
+# that did not hold, an object believed 0.74 cm (3 sigma) off its sighting on 4 effective particles.
+PROCESS_NOISE_CM = 0.5
 # The loops (diagrams/estimator_system.py, planning/model_world.py) look again, up to this many
 # more snapshots, for an object missing from the snapshot after an action (the arm is home, nothing
 # moves meanwhile); each object's first sighting goes into the update. Without them the belief keeps
@@ -280,13 +287,21 @@ class ParticleFilter:
                 value[ry] = o.y + rng.normal(0.0, s, self.n)
                 notes.append(unpredicted_note(oid, o.x, o.y, action, pvalues[oid]))
                 continue
-            logw = -0.5 * ((pred - z) ** 2).sum(axis=1) / s**2
+            # Each predicted particle p spreads by the process noise q (none without an action); the
+            # sighting z ~ N(x, s^2). So particle i weighs N(z; p_i, s^2 + q^2), and the object drawn
+            # from it lies at p_i + g (z - p_i) with g = q^2 / (s^2 + q^2), sd s q / sqrt(s^2 + q^2)
+            # (the Gaussian product: the optimal proposal of the filter for this observation).
+            q2 = PROCESS_NOISE_CM**2 if action is not None else 0.0
+            var = s**2 + q2
+            logw = -0.5 * ((pred - z) ** 2).sum(axis=1) / var
             w = np.exp(logw - logw.max())
             w /= w.sum()
             ess = min(ess, float(1.0 / np.sum(w**2)))
             idx = systematic_resample(w, rng)
-            for r in (rx, ry):
-                value[r], defined[r] = value[r][idx], defined[r][idx]
+            gain, spread = q2 / var, s * np.sqrt(q2 / var)
+            for r, zr in ((rx, z[0]), (ry, z[1])):
+                drawn = value[r][idx]
+                value[r], defined[r] = drawn + gain * (zr - drawn) + rng.normal(0.0, spread, self.n), defined[r][idx]
         ps = ParticleSet(ps.t, value, defined, np.zeros(self.n))
         self._jitter(ps, rng)
         missed = [oid for oid in self.ids if oid not in obs]

@@ -171,3 +171,26 @@ def test_each_object_is_weighted_by_its_own_sighting():
         mx, my = b.mean(oid)
         assert mx == pytest.approx(x + k, abs=0.08) and my == pytest.approx(y - k, abs=0.08), oid
         assert np.sqrt(b.objects[oid].cov[0, 0]) == pytest.approx(np.sqrt(0.25**2 * k), abs=0.05), oid
+
+
+def test_after_an_action_a_sighting_pulls_the_belief_past_the_prediction_by_the_process_noise():
+    # o2, far from the tapped o1, stays put in the model: its prediction is its belief (sd 0.25).
+    # It is seen 0.9 cm aside (sd 0.25): a nudge the effect check accepts. With the transition's
+    # process noise q the prediction's sd is sqrt(0.25^2 + q^2), so the belief goes that share of
+    # the way to the sighting, not the halfway of two equal Gaussians: a hard bound of the model
+    # (all particles on one side) cannot hold the belief 3 sigma off a precise sighting.
+    from relaff_drake.estimator import PROCESS_NOISE_CM as q
+
+    pf = make_filter([("o1", -30, 35), ("o2", 12, 60)])
+    rng = np.random.default_rng(5)
+    b = pf.initialize([seen("o1", -30, 35, 0.25), seen("o2", 12, 60, 0.25)], rng)
+    b = pf.update(b, TAP, [seen("o1", -19.7, 35, 0.25), seen("o2", 12.9, 60, 0.25)], rng)
+    assert b.effect_predicted is True
+    prior = 0.25**2 + q**2
+    k = prior / (prior + 0.25**2)
+    assert b.mean("o2")[0] == pytest.approx(12 + 0.9 * k, abs=0.06)
+    assert np.sqrt(b.objects["o2"].cov[0, 0]) == pytest.approx(np.sqrt(0.25**2 * k), abs=0.04)
+    # without an action nothing moved: no process noise, the plain product of belief and sighting
+    m, p = b.mean("o2")[0], b.objects["o2"].cov[0, 0]
+    b0 = pf.update(b, None, [seen("o1", -19.7, 35, 0.25), seen("o2", m + 0.5, 60, 0.25)], rng)
+    assert b0.mean("o2")[0] == pytest.approx(m + 0.5 * p / (p + 0.25**2), abs=0.05)
