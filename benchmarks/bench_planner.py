@@ -138,7 +138,11 @@ def profile(args) -> None:
 
     scene = anchor_scene(6, 16)
     domain = build_domain(scene, load_goal(args.goal), MODEL)
-    plan(domain, episodes=args.episodes, horizon=args.horizon, rng=0)
+    # Warm up until nothing compiles any more: a later call can still meet an action first, and
+    # when its step widens a state row's support every dependent plan recompiles once (measured: the
+    # applicability and goal plans in the 2nd-5th call after one warm-up, doubling their CPU time).
+    for r in range(4):
+        plan(domain, episodes=args.episodes, horizon=args.horizon, rng=1000 + r)
     stats: dict = {}
     current = ["planner"]
     real_run = Plan.execute

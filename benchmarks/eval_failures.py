@@ -9,7 +9,11 @@ For each folder (its episodes.jsonl; notes as the AffordanceStateEstimator write
   and successful episodes had at least one approach stop;
 - the effects the model did not predict (the estimator's "did not predict" notes), of the object
   acted on and of the others, and of the others how many moved (> 1.5 cm in truth) while the model
-  says a non-interacting object stays put.
+  says a non-interacting object stays put;
+- with --beliefs, how the estimator's beliefs sat: the median effective sample after an action by
+  number of objects, and how far each seen object's belief ended from its sighting where the effect
+  was predicted (median, 99th percentile, the count beyond 0.5 cm, of which with a sighting sd
+  under 1 cm).
 Nothing is simulated; it reads the records only (their notes as diagrams/estimator_system.py
 writes them).
 """
@@ -22,6 +26,8 @@ import math
 import sys
 from collections import Counter
 from pathlib import Path
+
+import numpy as np
 
 from diagrams.estimator_system import executed_note, force_stop_note, not_executed_note
 from planning.motor_skills import STROKE_CUT_SHORT
@@ -80,6 +86,30 @@ def analyse(folder: Path) -> Counter:
     return c
 
 
+def beliefs(folder: Path) -> dict:
+    ess: dict = {}
+    offsets, precise = [], []
+    for line in (folder / "episodes.jsonl").read_text().splitlines():
+        e = json.loads(line)
+        for step in (e.get("steps") or [])[1:]:
+            b = step["belief"]
+            ess.setdefault(e["objects"], []).append(b["ess"])
+            for o in b["objects"]:
+                if o["seen"] and o.get("effect_pvalue") is not None and o["effect_pvalue"] >= 0.01:
+                    d = math.hypot(o["x"] - o["seen_x"], o["y"] - o["seen_y"])
+                    offsets.append(d)
+                    precise.append(o["seen_sigma"] < 1.0)
+    off = np.array(offsets)
+    far = off > 0.5
+    out = {f"median effective sample, {n} objects": f"{np.median(v):.0f}" for n, v in sorted(ess.items())}
+    out.update({"beliefs of seen objects (predicted effects)": str(off.size),
+                "belief to sighting, median cm": f"{np.median(off):.2f}",
+                "belief to sighting, 99th percentile cm": f"{np.quantile(off, 0.99):.2f}",
+                "beyond 0.5 cm": str(int(far.sum())),
+                "beyond 0.5 cm with a sighting sd < 1 cm": str(int((far & np.array(precise)).sum()))})
+    return out
+
+
 ROWS = ["episodes", "success", "failed: budget", "failed: goal", "failed: no applicable action",
         "failed: objects not seen", "actions", "not executed", "stopped on the approach", "cut short by reach",
         "failed episodes with an approach stop", "successful episodes with an approach stop",
@@ -90,10 +120,16 @@ ROWS = ["episodes", "success", "failed: budget", "failed: goal", "failed: no app
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("folders", nargs="+", type=Path, help="relaff eval result folders (with episodes.jsonl)")
+    ap.add_argument("--beliefs", action="store_true", help="also tabulate the estimator's beliefs (physics runs)")
     args = ap.parse_args(argv)
     for f in args.folders:
         if not (f / "episodes.jsonl").is_file():
             print(f"{f}: no episodes.jsonl (not a relaff eval result folder)", file=sys.stderr)
+            return 2
+        first = json.loads((f / "episodes.jsonl").read_text().splitlines()[0])
+        if "belief" not in ((first.get("steps") or [{}])[0]):
+            print(f"{f}: its episode records have no estimator beliefs (a model-world run?); this table "
+                  "reads the physics loop's", file=sys.stderr)
             return 2
     counts = [analyse(f) for f in args.folders]
     print("| | " + " | ".join(str(f) for f in args.folders) + " |")
@@ -101,6 +137,12 @@ def main(argv=None) -> int:
     for row in ROWS:
         if any(c[row] for c in counts) or row in ("episodes", "success"):
             print(f"| {row} | " + " | ".join(str(c[row]) for c in counts) + " |")
+    if args.beliefs:
+        tables = [beliefs(f) for f in args.folders]
+        print("\n| | " + " | ".join(str(f) for f in args.folders) + " |")
+        print("|---|" + "---|" * len(args.folders))
+        for row in dict.fromkeys(r for t in tables for r in t):
+            print(f"| {row} | " + " | ".join(t.get(row, "-") for t in tables) + " |")
     return 0
 
 
