@@ -26,9 +26,9 @@ Two uses:
   of the best open-loop continuation of a0 found by the search, instead of the uniform default
   policy's: -T when the goal first holds after T actions; a miss scores Algorithm 1's -(d + 1) less
   MISS_PENALTY, so that a surer plan beats a quicker one. The closed loop replans after every
-  action, so an open-loop plan is only ever used for its first action. Because the search takes a maximum over
-  many sequences of a few samples each, the best few sequences are re-estimated on fresh samples
-  before one is chosen (otherwise a lucky 8-sample estimate wins).
+  action, so an open-loop plan is only ever used for its first action. Because the search takes a
+  maximum over many sequences of a few samples each, the best few sequences are re-estimated on
+  fresh samples before one is chosen (otherwise a lucky 8-sample estimate wins).
 
 No Drake is imported.
 """
@@ -57,7 +57,7 @@ RERANK_SAMPLES = 200
 # Success is what the evaluation counts first; at 20, one percentage point of p_goal is worth a
 # fifth of an action. Measured in the model world (docs/benchmarks.md, session 7): on the ten
 # hardest scenes of eval/paper.json, 20 fresh seeds each, success 0 -> 169/200, 8 -> 189,
-# 20 -> 188, 100 -> 190, for 0.1-0.25 more actions an episode.
+# 20 -> 188, 100 -> 190, for 0.11-0.27 more actions an episode.
 MISS_PENALTY = 20.0
 
 
@@ -207,8 +207,8 @@ def plan_open_loop(domain: Domain, start=None, *, horizon: int = 4, samples: int
     r_d of Algorithm 1's line 4, -E[min(T, d + 1)]: a sequence that reaches the goal with its d-th
     action (-d) beats one that never does, which matters when the budget is d. (planning/planner.py
     sums d rewards and breaks that tie by p_goal instead.) The default penalty puts success before
-    speed (MISS_PENALTY). A sequence shorter than d that has not reached the goal misses too. The ``rerank`` best sequences are then re-estimated on ``rerank_samples`` fresh
-    particles each; Q(a0) is the best re-estimated return among a0's sequences (the search's own
+    speed (MISS_PENALTY). A sequence shorter than d that has not reached the goal misses too. The
+    ``rerank`` best sequences are then re-estimated on ``rerank_samples`` fresh particles each; Q(a0) is the best re-estimated return among a0's sequences (the search's own
     estimate for a first action none of whose sequences was re-estimated), p_goal that sequence's
     probability of reaching the goal. The best first action is the argmax of Q, then of p_goal; the
     first actions that sweep a neighbour (Domain.sweeping) are reported, as Algorithm 1 does.

@@ -301,7 +301,8 @@ class ParticleFilter:
             gain, spread = q2 / var, s * np.sqrt(q2 / var)
             for r, zr in ((rx, z[0]), (ry, z[1])):
                 drawn = value[r][idx]
-                value[r], defined[r] = drawn + gain * (zr - drawn) + rng.normal(0.0, spread, self.n), defined[r][idx]
+                value[r] = drawn + gain * (zr - drawn) + rng.normal(0.0, spread, self.n)
+                defined[r] = defined[r][idx]
         ps = ParticleSet(ps.t, value, defined, np.zeros(self.n))
         self._jitter(ps, rng)
         missed = [oid for oid in self.ids if oid not in obs]
