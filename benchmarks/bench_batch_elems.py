@@ -5,8 +5,8 @@
 BATCH_ELEMS (relaff_drake/dc/vectorized.py) is the largest (k, n) batch a plan run executes as
 batched ops; above it a run executes the plan's unbatched ops. For each value, in turn and
 `--repeats` times, a fresh domain of each anchor scene of bench_planner.py (2, 3, 6 objects with 8,
-12, 16 first actions; goal 4) is warmed up with four planning steps, then timed: the best CPU ms of
-8 planning steps (N_e = 1000, d = 4). Prints the times per value and anchor, one column per
+12, 16 first actions; goal 4) is timed by bench_planner.time_scene: the best CPU ms of 8 planning
+steps (N_e = 1000, d = 4) after a first one. Prints the times per value and anchor, one column per
 alternation. A value that moves runs between the batched and the unbatched ops changes the
 planner's results slightly (measured in session 7: docs/benchmarks.md): compare the episodes before
 adopting one.
@@ -15,27 +15,11 @@ adopting one.
 from __future__ import annotations
 
 import argparse
-import time
 
 import relaff_drake.dc.vectorized as vectorized
-from bench_planner import MODEL, anchor_scene
-from planning.domain import build_domain
-from planning.goals import load_goal
-from planning.planner import plan
+from bench_planner import anchor_scene, time_scene
 
 ANCHORS = ((2, 8), (3, 12), (6, 16))
-
-
-def best_ms(scene, runs: int = 8) -> float:
-    domain = build_domain(scene, load_goal(4), MODEL)
-    for r in range(4):  # until nothing compiles any more (see bench_planner.profile)
-        plan(domain, episodes=1000, horizon=4, rng=1000 + r)
-    times = []
-    for r in range(runs):
-        c0 = time.process_time()
-        plan(domain, episodes=1000, horizon=4, rng=r + 1)
-        times.append(time.process_time() - c0)
-    return 1e3 * min(times)
 
 
 def main(argv=None) -> int:
@@ -51,7 +35,8 @@ def main(argv=None) -> int:
             for value in args.values:
                 vectorized.BATCH_ELEMS = value  # read when a plan is compiled: each domain is fresh
                 for n, scene in scenes.items():
-                    times.setdefault((value, n), []).append(best_ms(scene))
+                    best = time_scene(scene, goal=4, repeats=8, episodes=1000, horizon=4)["cpu_best_ms"]
+                    times.setdefault((value, n), []).append(best)
     finally:
         vectorized.BATCH_ELEMS = original
     print("| BATCH_ELEMS | objects | CPU best ms, per alternation |")

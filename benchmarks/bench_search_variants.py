@@ -43,11 +43,16 @@ def variant(text: str) -> dict:
     return out
 
 
+@functools.lru_cache(maxsize=1)
+def _scenes(path: str):
+    return load_scene_list(path)  # once per worker, not once per episode
+
+
 def episode(job: tuple[str, int, int, int, dict]) -> tuple[int, int, bool, int, float]:
     scenes_path, index, seed, v, settings = job
     # planning.planner.plan_with looks plan_open_loop up in its module at each call
     sequence_search.plan_open_loop = functools.partial(_PLAN_OPEN_LOOP, **settings)
-    scene = load_scene_list(scenes_path)[index]
+    scene = _scenes(scenes_path)[index]
     r = model_world.run_episode(scene, scene.goal, EpisodeOptions(seed=seed, world="model", perception="truth",
                                                                   planner="search"))
     return index, v, bool(r["success"]), len(r["actions"]), sum(r["plan_seconds"])

@@ -208,9 +208,10 @@ def plan_open_loop(domain: Domain, start=None, *, horizon: int = 4, samples: int
     action (-d) beats one that never does, which matters when the budget is d. (planning/planner.py
     sums d rewards and breaks that tie by p_goal instead.) The default penalty puts success before
     speed (MISS_PENALTY). A sequence shorter than d that has not reached the goal misses too. The
-    ``rerank`` best sequences are then re-estimated on ``rerank_samples`` fresh particles each; Q(a0) is the best re-estimated return among a0's sequences (the search's own
-    estimate for a first action none of whose sequences was re-estimated), p_goal that sequence's
-    probability of reaching the goal. The best first action is the argmax of Q, then of p_goal; the
+    ``rerank`` best sequences are then re-estimated on ``rerank_samples`` fresh particles each;
+    Q(a0) is the best re-estimated return among a0's sequences (the search's own estimate for a
+    first action none of whose sequences was re-estimated), p_goal that sequence's probability of
+    reaching the goal. The best first action is the argmax of Q, then of p_goal; the
     first actions that sweep a neighbour (Domain.sweeping) are reported, as Algorithm 1 does.
 
     Args:
