@@ -221,3 +221,23 @@ def test_a_recognition_folder_gives_tables_5_and_6_and_the_confusion_of_actions(
     assert "## `recognition`: action recognition (the paper's Tables 5 and 6)" in page
     assert "| ObjMain and A (kind, distance) |" in page
     assert "Confusion of actions (executed rows, predicted columns" in page and "| tap(left,10) |" in page
+
+
+def test_runs_on_several_seeds_are_pooled_by_their_settings(tmp_path):
+    records = paper_like_records()
+    model = {"world": "model", "perception": "truth", "faults": {}, "planner": "search"}
+    fill_dir(tmp_path / "model", records, dict(model, seed=0))  # the paper's 74 of 120
+    fill_dir(tmp_path / "model_seed1", [dict(r, success=True) for r in records], dict(model, seed=1))
+    # the same seeds with another planner, and a run cut short: neither joins the group
+    fill_dir(tmp_path / "model_flat", records, dict(model, planner="flat", seed=0))
+    fill_dir(tmp_path / "model_seed2", [dict(r, success=True) for r in records[:60]], dict(model, seed=2))
+    out = tmp_path / "results.md"
+    write_results_doc([tmp_path / n for n in ("model", "model_flat", "model_seed1", "model_seed2")], out)
+    page = out.read_text()
+    section = page.split("## The same settings on several seeds\n")[1]
+    assert section.count("### ") == 1 and "### model world, truth perception, search planner" in section
+    assert "| `model` | 0 | 0123abc | 29/40 = 72.5% | 23/40 = 57.5% | 22/40 = 55.0% | 74/120 = 61.7% |" in section
+    assert "| `model_seed1` | 1 | 0123abc | 40/40 = 100.0% |" in section
+    # 194 of 240: p = 0.808, binomial standard error sqrt(p (1 - p) / 240) = 2.5 points
+    assert "| **pooled** | 0, 1 |  | 69/80 = 86.2% | 63/80 = 78.8% | 62/80 = 77.5% | **194/240 = 80.8%** (± 2.5) |" in section
+    assert "model_flat" not in section and "model_seed2" not in section

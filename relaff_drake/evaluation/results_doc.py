@@ -51,6 +51,53 @@ def _faults_table(rows: list[tuple[str, ResultDir]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _settings_key(d: ResultDir) -> tuple:
+    """What a run's result depends on besides its seed: the settings and the scene list."""
+    config = {k: v for k, v in d.config.items() if k != "seed"}
+    return json.dumps(config, sort_keys=True), d.run.get("scenes_sha256")
+
+
+def seed_groups(runs: list[ResultDir]) -> list[list[ResultDir]]:
+    """Complete runs of the same settings and scene list on two or more seeds, in the given order;
+    each group sorted by seed."""
+    groups: dict = {}
+    for r in runs:
+        if r.complete:
+            groups.setdefault(_settings_key(r), []).append(r)
+    return [sorted(g, key=lambda r: r.config.get("seed", 0)) for g in groups.values()
+            if len({r.config.get("seed") for r in g}) >= 2]
+
+
+def _count(records: list[dict], objects: int | None = None) -> tuple[int, int]:
+    """(successes, episodes), of ``objects`` objects when given; an episode that raised failed."""
+    chosen = [r for r in records if objects is None or r["objects"] == objects]
+    return sum(bool(r.get("success")) for r in chosen), len(chosen)
+
+
+def _ratio(k: int, n: int) -> str:
+    return "-" if not n else f"{k}/{n} = {100 * k / n:.1f}%"
+
+
+def _seeds_table(group: list[ResultDir]) -> str:
+    """Goal success per seed and pooled over the seeds (counts: the scene lists are balanced, so a
+    pooled fraction is also the mean over goals), with the pooled fraction's binomial standard error."""
+    counts = sorted({int(r["objects"]) for d in group for r in d.records})
+    head = ["Run", "Seed", "Code (git)"] + [objects_label(n) for n in counts] + ["All goals"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for d in group:
+        gits = sorted({c.get("git") or "?" for c in d.run.get("commands", [])}) or ["?"]
+        cols = [f"`{d.path.name}`", str(d.config.get("seed")), ", ".join(gits)]
+        cols += [_ratio(*_count(d.records, n)) for n in counts] + [_ratio(*_count(d.records))]
+        lines.append("| " + " | ".join(cols) + " |")
+    pooled = [r for d in group for r in d.records]
+    k, n = _count(pooled)
+    se = 100 * (k / n * (1 - k / n) / n) ** 0.5
+    cols = ["**pooled**", ", ".join(str(d.config.get("seed")) for d in group), ""]
+    cols += [_ratio(*_count(pooled, c)) for c in counts] + [f"**{_ratio(k, n)}** (± {se:.1f})"]
+    lines.append("| " + " | ".join(cols) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def _machine(m: dict | None) -> str:
     if not m:
         return "not recorded"
@@ -112,6 +159,15 @@ def write_results_doc(dirs: list[str | Path], out: str | Path, argv: list[str] |
         fig = faults_figure([(f"{n} ({Faults.from_dict(r.config.get('faults', {}))})", r.summary) for n, r in rows],
                             fig_dir / "faults.png")
         parts.append(f"\n![Goal success under faults]({fig.relative_to(out.parent).as_posix()})\n")
+    groups = seed_groups(runs)
+    if groups:
+        parts.append("## The same settings on several seeds\n")
+        parts.append("Runs whose settings and scene list agree but for `--seed`: goal success per seed "
+                     "and pooled, with the pooled figure's binomial standard error in points (one "
+                     "120-episode run's is 1-2 points at these rates).\n")
+        for g in groups:
+            parts.append(f"### {_label(g[0])}\n")
+            parts.append(_seeds_table(g))
     for path in recognition:
         data = json.loads((path / "recognition.json").read_text())
         parts.append(f"## `{path.name}`: action recognition (the paper's Tables 5 and 6)\n")
