@@ -241,3 +241,16 @@ def test_runs_on_several_seeds_are_pooled_by_their_settings(tmp_path):
     # 194 of 240: p = 0.808, binomial standard error sqrt(p (1 - p) / 240) = 2.5 points
     assert "| **pooled** | 0, 1 |  | 69/80 = 86.2% | 63/80 = 78.8% | 62/80 = 77.5% | **194/240 = 80.8%** (± 2.5) |" in section
     assert "model_flat" not in section and "model_seed2" not in section
+
+
+def test_the_perfect_world_row_comes_from_the_model_world_run_of_the_same_seed(tmp_path):
+    records = paper_like_records()
+    search = {"faults": {}, "planner": "search"}
+    fill_dir(tmp_path / "model", records, dict(search, world="model", perception="truth", seed=0))
+    fill_dir(tmp_path / "model_seed1", [dict(r, success=True) for r in records],
+             dict(search, world="model", perception="truth", seed=1))
+    fill_dir(tmp_path / "physics_seed1", records, dict(search, world="physics", perception="stereo", seed=1))
+    out = tmp_path / "results.md"
+    write_results_doc([tmp_path / n for n in ("model", "model_seed1", "physics_seed1")], out)
+    physics = out.read_text().split("## `physics_seed1`")[1]
+    assert "Perfect world row from `model_seed1`." in physics and "| Perfect world | 100.00 (0.00) |" in physics

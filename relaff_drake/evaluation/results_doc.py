@@ -25,12 +25,13 @@ def _label(d: ResultDir) -> str:
 
 
 def _perfect_world_for(d: ResultDir, models: list[ResultDir]) -> ResultDir | None:
-    """The model-world run on the same scene list with the same planner, else on the same list, else
-    the first model-world run."""
+    """The model-world run on the same scene list with the same planner (and seed, if there is one),
+    else on the same list, else the first model-world run."""
     same = [m for m in models if m.run.get("scenes_sha256") == d.run.get("scenes_sha256")]
     planner = d.config.get("planner", "flat")
     same_planner = [m for m in same if m.config.get("planner", "flat") == planner]
-    return (same_planner or same or models or [None])[0]
+    same_seed = [m for m in same_planner if m.config.get("seed") == d.config.get("seed")]
+    return (same_seed or same_planner or same or models or [None])[0]
 
 
 def _pct(v) -> str:
