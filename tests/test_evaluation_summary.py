@@ -254,3 +254,31 @@ def test_the_perfect_world_row_comes_from_the_model_world_run_of_the_same_seed(t
     write_results_doc([tmp_path / n for n in ("model", "model_seed1", "physics_seed1")], out)
     physics = out.read_text().split("## `physics_seed1`")[1]
     assert "Perfect world row from `model_seed1`." in physics and "| Perfect world | 100.00 (0.00) |" in physics
+
+
+def test_single_fault_runs_are_tabled_against_their_size_beside_the_clean_run(tmp_path):
+    records = paper_like_records()
+    search = {"world": "physics", "perception": "stereo", "planner": "search", "seed": 0}
+    fill_dir(tmp_path / "physics", [dict(r, success=True) for r in records], dict(search, faults={}))
+    fill_dir(tmp_path / "noise_2", [dict(r, success=False) for r in records],
+             dict(search, faults=Faults(action_noise_cm=2).to_dict()))
+    fill_dir(tmp_path / "noise_1", records, dict(search, faults=Faults(action_noise_cm=1).to_dict()))
+    fill_dir(tmp_path / "seen_1", records, dict(search, faults=Faults(perception_noise_cm=1).to_dict()))
+    # neither joins: two faults at once; a planner with no clean run to compare with
+    fill_dir(tmp_path / "both", records, dict(search, faults=Faults(1, 0.3).to_dict()))
+    fill_dir(tmp_path / "flat_1", records, dict(search, planner="flat", faults=Faults(action_noise_cm=1).to_dict()))
+    names = ("physics", "noise_2", "noise_1", "seen_1", "both", "flat_1")
+    out = tmp_path / "results.md"
+    write_results_doc([tmp_path / n for n in names], out)
+    section = out.read_text().split("## Goal success against the size of one fault\n")[1]
+    rows = [line for line in section.splitlines() if line.startswith("| ") and "Fault" not in line]
+    assert rows == [
+        "| action-noise | 0 | `physics` | 100.0 | 100.0 | 100.0 | 100.0 | 2.50 |",
+        "| action-noise | 1 | `noise_1` | 72.5 | 57.5 | 55.0 | 61.7 | 2.50 |",
+        "| action-noise | 2 | `noise_2` | 0.0 | 0.0 | 0.0 | 0.0 | 2.50 |",
+        "| perception-noise | 0 | `physics` | 100.0 | 100.0 | 100.0 | 100.0 | 2.50 |",
+        "| perception-noise | 1 | `seen_1` | 72.5 | 57.5 | 55.0 | 61.7 | 2.50 |",
+    ]
+    assert (tmp_path / "results_figures" / "fault_sizes.png").stat().st_size > 10000
+    assert Faults(1, 0.3).single() is None and Faults().single() is None
+    assert Faults(missed_detection=0.1).single() == ("missed-detection", 0.1)

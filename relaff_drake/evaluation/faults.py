@@ -46,6 +46,11 @@ class Faults:
     def to_dict(self) -> dict:
         return asdict(self)
 
+    def single(self) -> tuple[str, float] | None:
+        """(spec key, size) when exactly one fault is on, e.g. ("action-noise", 1.0); else None."""
+        on = [(key, getattr(self, name)) for key, name in _KEYS.items() if getattr(self, name)]
+        return on[0] if len(on) == 1 else None
+
     # ---- applying the faults (the episode function calls these) ---------------------------------
     def friction_factors(self, object_ids: Iterable[str], rng: np.random.Generator) -> dict[str, float]:
         """A friction multiplier per object, uniform in [1 - R, 1 + R] (1 everywhere when R = 0)."""

@@ -74,3 +74,35 @@ def faults_figure(rows: list[tuple[str, dict]], path: str | Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+# the x axis of each fault's panel in fault_sizes_figure
+FAULT_AXES = {"perception-noise": "perception noise sigma (cm)", "friction": "friction range ±R",
+              "missed-detection": "missed-detection probability", "action-noise": "stroke noise sigma (cm)"}
+
+
+def fault_sizes_figure(series: dict[str, list[tuple[float, dict]]], path: str | Path) -> Path:
+    """Goal success against a fault's size, one panel per fault: a line per number of objects and
+    one for all goals. series: fault key -> [(size, summary)], size 0 being the clean run."""
+    fig, axes = plt.subplots(1, len(series), figsize=(3.6 * len(series) + 1, 3.8), squeeze=False,
+                             constrained_layout=True)
+    for ax, (key, points) in zip(axes[0], series.items()):
+        points = sorted(points, key=lambda p: p[0])
+        sizes = [p[0] for p in points]
+        counts = sorted({int(n) for _, s in points for n in s["by_objects"]})
+        for n in counts:
+            vals = [s["by_objects"].get(str(n), {}).get("goal_success", {}).get("mean") for _, s in points]
+            ax.plot(sizes, [np.nan if v is None else 100 * v for v in vals], "o-", label=f"{n} objects", alpha=0.8)
+        ax.plot(sizes, [100 * s["all_goals"]["goal_success"]["mean"] for _, s in points], "ks-", lw=2,
+                label="all goals")
+        ax.set_xlabel(FAULT_AXES.get(key, key))
+        ax.set_ylim(0, 105)
+        ax.set_xticks(sizes)
+        ax.grid(alpha=0.3)
+        ax.set_title(key)
+    axes[0][0].set_ylabel("Goal success (%)")
+    axes[0][-1].legend(fontsize=8, loc="lower left")
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from relaff_drake.errors import UserError
 from relaff_drake.evaluation.faults import Faults
-from relaff_drake.evaluation.figures import faults_figure, figure13
+from relaff_drake.evaluation.figures import fault_sizes_figure, faults_figure, figure13
 from relaff_drake.evaluation.provenance import machine_info
 from relaff_drake.evaluation.resultdir import ResultDir, load_result_dir
 from relaff_drake.evaluation.recognition import confusion_table, recognition_table
@@ -99,6 +99,40 @@ def _seeds_table(group: list[ResultDir]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def fault_size_series(runs: list[ResultDir]) -> dict[str, list[tuple[float, ResultDir]]]:
+    """Complete physics runs with exactly one fault on, by fault, with the clean run of the same
+    planner, seed and scene list at size 0: {fault key: [(size, run)]}, sizes ascending. A fault
+    none of whose runs has such a clean run is left out (there is nothing to compare it with)."""
+    def key(r):
+        return r.config.get("planner", "flat"), r.config.get("seed"), r.run.get("scenes_sha256")
+
+    physics = [r for r in runs if r.world == "physics" and r.complete]
+    clean = {}
+    for r in physics:
+        if Faults.from_dict(r.config.get("faults", {})).clean:
+            clean.setdefault(key(r), r)
+    series: dict = {}
+    for r in physics:
+        one = Faults.from_dict(r.config.get("faults", {})).single()
+        if one is not None and key(r) in clean:
+            series.setdefault((one[0], key(r)), [(0.0, clean[key(r)])]).append((one[1], r))
+    return {fault: sorted(points, key=lambda p: p[0]) for (fault, _k), points in series.items()}
+
+
+def _fault_sizes_table(series: dict[str, list[tuple[float, ResultDir]]]) -> str:
+    counts = sorted({int(r["objects"]) for points in series.values() for _, d in points for r in d.records})
+    head = ["Fault", "Size", "Run"] + [objects_label(n) for n in counts] + ["All goals", "Actions (mean)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for fault, points in series.items():
+        for size, d in points:
+            s = d.summary
+            cols = [fault, f"{size:g}", f"`{d.path.name}`"]
+            cols += [_pct(s["by_objects"].get(str(n), {}).get("goal_success", {}).get("mean")) for n in counts]
+            cols += [_pct(s["all_goals"]["goal_success"]["mean"]), f"{s['all_goals']['actions']['mean']:.2f}"]
+            lines.append("| " + " | ".join(cols) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def _machine(m: dict | None) -> str:
     if not m:
         return "not recorded"
@@ -160,6 +194,15 @@ def write_results_doc(dirs: list[str | Path], out: str | Path, argv: list[str] |
         fig = faults_figure([(f"{n} ({Faults.from_dict(r.config.get('faults', {}))})", r.summary) for n, r in rows],
                             fig_dir / "faults.png")
         parts.append(f"\n![Goal success under faults]({fig.relative_to(out.parent).as_posix()})\n")
+    sizes = fault_size_series(runs)
+    if sizes:
+        parts.append("## Goal success against the size of one fault\n")
+        parts.append("Runs with one fault alone, beside the clean run of the same planner, seed and scene "
+                     "list (size 0).\n")
+        parts.append(_fault_sizes_table(sizes))
+        fig = fault_sizes_figure({f: [(v, d.summary) for v, d in pts] for f, pts in sizes.items()},
+                                 fig_dir / "fault_sizes.png")
+        parts.append(f"\n![Goal success against fault size]({fig.relative_to(out.parent).as_posix()})\n")
     groups = seed_groups(runs)
     if groups:
         parts.append("## The same settings on several seeds\n")
