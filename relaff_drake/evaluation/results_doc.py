@@ -186,15 +186,17 @@ def write_results_doc(dirs: list[str | Path], out: str | Path, argv: list[str] |
         parts.append("")
 
     faulted = [r for r in runs if not Faults.from_dict(r.config.get("faults", {})).clean]
+    sizes = fault_size_series(runs)
     if faulted:
         clean = [r for r in runs if r.world == "physics" and r not in faulted]
         rows = [(r.path.name, r) for r in clean + faulted]
         parts.append("## Goal success under faults, beside the clean run\n")
         parts.append(_faults_table(rows))
-        fig = faults_figure([(f"{n} ({Faults.from_dict(r.config.get('faults', {}))})", r.summary) for n, r in rows],
-                            fig_dir / "faults.png")
+        # the figure leaves the single faults of the next section to their own figure
+        single = {id(d) for points in sizes.values() for size, d in points if size}
+        fig = faults_figure([(f"{n} ({Faults.from_dict(r.config.get('faults', {}))})", r.summary)
+                             for n, r in rows if id(r) not in single], fig_dir / "faults.png")
         parts.append(f"\n![Goal success under faults]({fig.relative_to(out.parent).as_posix()})\n")
-    sizes = fault_size_series(runs)
     if sizes:
         parts.append("## Goal success against the size of one fault\n")
         parts.append("Runs with one fault alone, beside the clean run of the same planner, seed and scene "
