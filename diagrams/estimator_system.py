@@ -61,7 +61,7 @@ def force_stop_note(phase: str) -> str:
 
 
 class ObjectsNotSeen(UserError):
-    """Perception never saw some objects of the scene in the first snapshots, so no belief can start.
+    """Perception saw some objects of the scene in none of the first snapshots, so no belief can start.
     The closed loop ends there (``run_loop``: reason "objects not seen"), it does not crash."""
 
     def __init__(self, ids: list[str], snapshots: int):
@@ -76,7 +76,8 @@ class _State:
     rng: np.random.Generator | None = None
     finished_since: float | None = None  # when the executor was first seen finished with a new command
     snapshots: int = 0
-    # after an action: the snapshots looked at since it ended, each object's first sighting in them
+    # before the first belief, and after an action: each object's first sighting in the snapshots
+    # looked at so far (after an action: ``looks`` of them since it ended)
     looks: int = 0
     sightings: tuple = ()
 
@@ -132,13 +133,18 @@ class AffordanceStateEstimator(LeafSystem):
         """The next state: the first belief, a belief with the finished command folded in, or ``st``."""
         t = context.get_time()
         if st.belief is None:
-            observations = self._observed.Eval(context)
-            seen = {o.id for o in observations if o.detected}
-            unseen = sorted(set(self.colours) - seen)
+            # nothing moves before the first action: each object's first sighting in any of these
+            # snapshots starts it (one snapshot seeing all six is rarer: 0.9^6 = 53% at a 10% miss)
+            sightings = dict(st.sightings)
+            for o in self._observed.Eval(context):
+                if o.detected and o.id not in sightings:
+                    sightings[o.id] = o
+            unseen = sorted(set(self.colours) - set(sightings))
             if unseen and st.snapshots < FIRST_SIGHTING_TRIES:
-                return replace(st, snapshots=st.snapshots + 1)  # look again
+                return replace(st, snapshots=st.snapshots + 1, sightings=tuple(sightings.items()))  # look again
             if unseen:
                 raise ObjectsNotSeen(unseen, st.snapshots + 1)
+            observations = list(sightings.values())
             scene = WorldModel.believed_scene(observations, self.colours)
             _domain, pf = self.world.get(scene)
             rng = copy.deepcopy(st.rng)

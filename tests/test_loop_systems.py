@@ -113,6 +113,24 @@ def test_estimator_looks_again_for_an_object_missing_from_the_first_snapshot():
         Simulator(est, ctx).AdvanceTo(1.0)
 
 
+def test_estimator_starts_from_sightings_in_different_first_snapshots():
+    # no snapshot sees both (a missed detection each time): each object's first sighting starts it
+    colours = {"o1": (1, 0, 0), "o2": (0, 1, 0)}
+    est = AffordanceStateEstimator(world(), colours)
+    ctx = est.CreateDefaultContext()
+    est.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus())
+    est.GetInputPort("observed_objects").FixValue(ctx, [obs("o1", 10, 35), ObservedObject.missing("o2")])
+    sim = Simulator(est, ctx)
+    sim.AdvanceTo(0.06)
+    assert est.GetOutputPort("belief").Eval(ctx) is None
+    # now o2 is seen and o1 missed
+    est.GetInputPort("observed_objects").FixValue(ctx, [ObservedObject.missing("o1"), obs("o2", -10, 45)])
+    sim.AdvanceTo(0.11)
+    belief = est.GetOutputPort("belief").Eval(ctx)
+    assert belief is not None and belief.objects["o1"].seen and belief.objects["o2"].seen
+    assert abs(belief.mean("o1")[0] - 10) < 0.3 and abs(belief.mean("o2")[0] + 10) < 0.3
+
+
 def test_estimator_looks_again_for_an_object_missing_after_an_action():
     from diagrams.estimator_system import UPDATE_PERIOD_S
     from relaff_drake.estimator import LOOK_AGAIN_TRIES
