@@ -280,5 +280,12 @@ def test_single_fault_runs_are_tabled_against_their_size_beside_the_clean_run(tm
         "| perception-noise | 1 | `seen_1` | 72.5 | 57.5 | 55.0 | 61.7 | 2.50 |",
     ]
     assert (tmp_path / "results_figures" / "fault_sizes.png").stat().st_size > 10000
+    # the same fault on another seed is a series of its own, named so
+    fill_dir(tmp_path / "physics_seed1", records, dict(search, seed=1, faults={}))
+    fill_dir(tmp_path / "noise_1_seed1", records, dict(search, seed=1, faults=Faults(action_noise_cm=1).to_dict()))
+    write_results_doc([tmp_path / n for n in names + ("physics_seed1", "noise_1_seed1")], out)
+    section = out.read_text().split("## Goal success against the size of one fault\n")[1]
+    assert "| action-noise (search planner, seed 0) | 2 | `noise_2` |" in section
+    assert "| action-noise (search planner, seed 1) | 1 | `noise_1_seed1` |" in section
     assert Faults(1, 0.3).single() is None and Faults().single() is None
     assert Faults(missed_detection=0.1).single() == ("missed-detection", 0.1)

@@ -95,7 +95,7 @@ def fault_sizes_figure(series: dict[str, list[tuple[float, dict]]], path: str | 
             ax.plot(sizes, [np.nan if v is None else 100 * v for v in vals], "o-", label=f"{n} objects", alpha=0.8)
         ax.plot(sizes, [100 * s["all_goals"]["goal_success"]["mean"] for _, s in points], "ks-", lw=2,
                 label="all goals")
-        ax.set_xlabel(FAULT_AXES.get(key, key))
+        ax.set_xlabel(FAULT_AXES.get(key.split(" (")[0], key))
         ax.set_ylim(0, 105)
         ax.set_xticks(sizes)
         ax.grid(alpha=0.3)

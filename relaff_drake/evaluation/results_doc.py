@@ -101,8 +101,9 @@ def _seeds_table(group: list[ResultDir]) -> str:
 
 def fault_size_series(runs: list[ResultDir]) -> dict[str, list[tuple[float, ResultDir]]]:
     """Complete physics runs with exactly one fault on, by fault, with the clean run of the same
-    planner, seed and scene list at size 0: {fault key: [(size, run)]}, sizes ascending. A fault
-    none of whose runs has such a clean run is left out (there is nothing to compare it with)."""
+    planner, seed and scene list at size 0: {fault: [(size, run)]}, sizes ascending; the fault is
+    named by its key, with the planner and seed when its runs have several. A fault none of whose
+    runs has such a clean run is left out (there is nothing to compare it with)."""
     def key(r):
         return r.config.get("planner", "flat"), r.config.get("seed"), r.run.get("scenes_sha256")
 
@@ -116,7 +117,9 @@ def fault_size_series(runs: list[ResultDir]) -> dict[str, list[tuple[float, Resu
         one = Faults.from_dict(r.config.get("faults", {})).single()
         if one is not None and key(r) in clean:
             series.setdefault((one[0], key(r)), [(0.0, clean[key(r)])]).append((one[1], r))
-    return {fault: sorted(points, key=lambda p: p[0]) for (fault, _k), points in series.items()}
+    faults = [fault for fault, _k in series]
+    return {(fault if faults.count(fault) == 1 else f"{fault} ({k[0]} planner, seed {k[1]})"):
+            sorted(points, key=lambda p: p[0]) for (fault, k), points in series.items()}
 
 
 def _fault_sizes_table(series: dict[str, list[tuple[float, ResultDir]]]) -> str:
