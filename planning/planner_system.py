@@ -184,7 +184,7 @@ class LoopStep:
     goal_belief: float  # share of the belief in which the goal holds
     plan_seconds: float | None
     command_id: int | None
-    blocked: tuple[str, ...] = ()  # the failed actions whose families were not considered
+    blocked: tuple[str, ...] = ()  # the failed actions whose families were set aside (tried again only when nothing else is applicable)
 
     def to_dict(self) -> dict:
         return {"index": self.index, "belief": self.belief, "action": self.action,
@@ -340,6 +340,10 @@ class AffordancePlanner(LeafSystem):
         horizon = min(self.horizon, self.max_actions - n_sent)
         result = plan_with(self.planner, domain, ps, episodes=self.episodes, horizon=horizon, rng=rng,
                            first_actions=allowed)
+        if result.best is None and allowed is not None:
+            # every applicable action is blocked: one of them again may get through (under the
+            # action-noise fault a stroke's start varies from try to try), stopping certainly fails
+            result = plan_with(self.planner, domain, ps, episodes=self.episodes, horizon=horizon, rng=rng)
         result.seconds = time.perf_counter() - t0
         if result.best is None:
             return finish("no applicable action", result)

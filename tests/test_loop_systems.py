@@ -240,6 +240,27 @@ def test_planner_does_not_repeat_an_action_the_force_trigger_stopped_on_approach
     assert str(first.action) in steps[3].q_table
 
 
+def test_planner_tries_a_blocked_action_again_when_every_action_is_blocked():
+    # only right-arm taps on o1 are applicable: one approach stop blocks them all
+    def right_taps_on_o1(arm, kind, distance_cm, shape, x, y):
+        return np.asarray(x) < 11 if (arm, kind) == ("right", "tap") else np.zeros(np.shape(x), bool)
+
+    w = world(reachable=right_taps_on_o1)
+    planner = AffordancePlanner(w, episodes=200, seed=1)
+    ctx = planner_context(planner, first_belief(w, PAPER))
+    sim = Simulator(planner, ctx)
+    sim.AdvanceTo(0.01)
+    first = planner.GetOutputPort("command").Eval(ctx)
+    assert str(first.action).startswith("tap(o1,right,")
+    planner.GetInputPort("belief").FixValue(ctx, replace(first_belief(w, PAPER), update_id=1, command_id=1))
+    planner.GetInputPort("executor_status").FixValue(ctx, ExecutionStatus(1, "done", "approach"))
+    sim.AdvanceTo(0.1)
+    second = planner.GetOutputPort("command").Eval(ctx)
+    report = planner.GetOutputPort("report").Eval(ctx)
+    assert not report.finished and second.command_id == 2
+    assert str(second.action).startswith("tap(o1,right,") and report.steps[1].blocked
+
+
 def test_planner_stops_on_goal_budget_and_no_applicable_action():
     w = world()
     near = [obs("o1", 10, 35), obs("o2", 12, 41)]  # already near each other
