@@ -184,7 +184,7 @@ class LoopStep:
     goal_belief: float  # share of the belief in which the goal holds
     plan_seconds: float | None
     command_id: int | None
-    blocked: tuple[str, ...] = ()  # the failed actions whose families were set aside (tried again only when nothing else is applicable)
+    blocked: tuple[str, ...] = ()  # failed actions whose families were set aside (retried only when nothing else applies)
 
     def to_dict(self) -> dict:
         return {"index": self.index, "belief": self.belief, "action": self.action,
