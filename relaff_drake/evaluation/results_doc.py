@@ -136,6 +136,24 @@ def _fault_sizes_table(series: dict[str, list[tuple[float, ResultDir]]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _runs_table(runs: list[ResultDir]) -> str:
+    """One row per run: its settings and goal success by number of objects (the sections below
+    have the rest)."""
+    counts = sorted({int(n) for r in runs for n in r.summary["by_objects"]})
+    head = ["Run", "World", "Perception", "Planner", "Faults", "Seed"] + [objects_label(n) for n in counts]
+    head += ["All goals", "Episodes"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in runs:
+        s, c = r.summary, r.config
+        cols = [f"`{r.path.name}`", r.world, str(c.get("perception", "?")), str(c.get("planner", "flat")),
+                str(Faults.from_dict(c.get("faults", {}))), str(c.get("seed", "?"))]
+        cols += [_pct(s["by_objects"].get(str(n), {}).get("goal_success", {}).get("mean")) for n in counts]
+        cols += [_pct(s["all_goals"]["goal_success"]["mean"]),
+                 str(s["episodes"]) + ("" if r.complete else f" of {r.run.get('n_scenes')}")]
+        lines.append("| " + " | ".join(cols) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def _machine(m: dict | None) -> str:
     if not m:
         return "not recorded"
@@ -167,6 +185,9 @@ def write_results_doc(dirs: list[str | Path], out: str | Path, argv: list[str] |
              "action's effect within what exploration observed); perceptual skills success (every "
              "perceived centre and size within ±2 cm of the truth). Standard deviations are over the "
              "goal means, as in the paper's Table 8.\n"]
+    if runs:
+        parts.append("## The runs at a glance: goal success (%)\n")
+        parts.append(_runs_table(runs))
     for r in runs:
         parts.append(f"## `{r.path.name}`: {_label(r)}\n")
         if not r.complete:
