@@ -144,7 +144,10 @@ class AffordanceStateEstimator(LeafSystem):
                 return replace(st, snapshots=st.snapshots + 1, sightings=tuple(sightings.items()))  # look again
             if unseen:
                 raise ObjectsNotSeen(unseen, st.snapshots + 1)
-            observations = list(sightings.values())
+            # in the robot's own order of its objects, whichever was seen first: the program built for
+            # the believed scene, and the order its particles are drawn in, depend on the order
+            rank = {oid: i for i, oid in enumerate(self.colours)}
+            observations = sorted(sightings.values(), key=lambda o: rank.get(o.id, len(rank)))
             scene = WorldModel.believed_scene(observations, self.colours)
             _domain, pf = self.world.get(scene)
             rng = copy.deepcopy(st.rng)

@@ -341,8 +341,10 @@ class AffordancePlanner(LeafSystem):
         result = plan_with(self.planner, domain, ps, episodes=self.episodes, horizon=horizon, rng=rng,
                            first_actions=allowed)
         if result.best is None and allowed is not None:
-            # every applicable action is blocked: one of them again may get through (under the
-            # action-noise fault a stroke's start varies from try to try), stopping certainly fails
+            # every applicable action is blocked: stopping fails for certain, trying one again can
+            # only spend budget that stopping forfeits, and may get through (under the action-noise
+            # fault a stroke's start varies from try to try; an IK failure on the same belief will
+            # not). The step's ``blocked`` still lists the families, the chosen action's among them.
             result = plan_with(self.planner, domain, ps, episodes=self.episodes, horizon=horizon, rng=rng)
         result.seconds = time.perf_counter() - t0
         if result.best is None:

@@ -129,6 +129,18 @@ def test_estimator_starts_from_sightings_in_different_first_snapshots():
     belief = est.GetOutputPort("belief").Eval(ctx)
     assert belief is not None and belief.objects["o1"].seen and belief.objects["o2"].seen
     assert abs(belief.mean("o1")[0] - 10) < 0.3 and abs(belief.mean("o2")[0] + 10) < 0.3
+    # o2 seen first this time: the belief (its program, its particles) is the same as above
+    est2 = AffordanceStateEstimator(world(), colours)
+    ctx2 = est2.CreateDefaultContext()
+    est2.GetInputPort("executor_status").FixValue(ctx2, ExecutionStatus())
+    est2.GetInputPort("observed_objects").FixValue(ctx2, [ObservedObject.missing("o1"), obs("o2", -10, 45)])
+    sim2 = Simulator(est2, ctx2)
+    sim2.AdvanceTo(0.06)
+    est2.GetInputPort("observed_objects").FixValue(ctx2, [obs("o1", 10, 35), ObservedObject.missing("o2")])
+    sim2.AdvanceTo(0.11)
+    belief2 = est2.GetOutputPort("belief").Eval(ctx2)
+    assert list(belief2.objects) == list(belief.objects) == ["o1", "o2"]
+    assert np.array_equal(belief2.particles.value, belief.particles.value)
 
 
 def test_estimator_looks_again_for_an_object_missing_after_an_action():
