@@ -244,6 +244,16 @@ def test_runs_on_several_seeds_are_pooled_by_their_settings(tmp_path):
     # 194 of 240: p = 0.808, binomial standard error sqrt(p (1 - p) / 240) = 2.5 points
     assert "| **pooled** | 0, 1 |  | 69/80 = 86.2% | 63/80 = 78.8% | 62/80 = 77.5% | **194/240 = 80.8%** (± 2.5) |" in section
     assert "model_flat" not in section and "model_seed2" not in section
+    # a second run of seed 0 is not pooled (its episodes would count twice); a run without a seed
+    # key is seed 0 (the default), so it is such a run too
+    fill_dir(tmp_path / "model_again", records, dict(model, seed=0))
+    no_seed = {k: v for k, v in model.items()}
+    fill_dir(tmp_path / "model_old", records, no_seed)
+    names = ("model", "model_seed1", "model_again", "model_old")
+    write_results_doc([tmp_path / n for n in names], out)
+    section = out.read_text().split("## The same settings on several seeds\n")[1]
+    assert "**194/240 = 80.8%**" in section
+    assert "Not pooled, their seed being in already: `model_again` (seed 0), `model_old` (seed 0)." in section
 
 
 def test_the_perfect_world_row_comes_from_the_model_world_run_of_the_same_seed(tmp_path):
@@ -276,19 +286,23 @@ def test_single_fault_runs_are_tabled_against_their_size_beside_the_clean_run(tm
     section = out.read_text().split("## Goal success against the size of one fault\n")[1]
     rows = [line for line in section.splitlines() if line.startswith("| ") and "Fault" not in line]
     assert rows == [
-        "| action-noise | 0 | `physics` | 100.0 | 100.0 | 100.0 | 100.0 | 2.50 |",
-        "| action-noise | 1 | `noise_1` | 72.5 | 57.5 | 55.0 | 61.7 | 2.50 |",
-        "| action-noise | 2 | `noise_2` | 0.0 | 0.0 | 0.0 | 0.0 | 2.50 |",
-        "| perception-noise | 0 | `physics` | 100.0 | 100.0 | 100.0 | 100.0 | 2.50 |",
-        "| perception-noise | 1 | `seen_1` | 72.5 | 57.5 | 55.0 | 61.7 | 2.50 |",
+        "| action-noise | 0 | `physics` | 0123abc | 100.0 | 100.0 | 100.0 | 100.0 | 2.50 |",
+        "| action-noise | 1 | `noise_1` | 0123abc | 72.5 | 57.5 | 55.0 | 61.7 | 2.50 |",
+        "| action-noise | 2 | `noise_2` | 0123abc | 0.0 | 0.0 | 0.0 | 0.0 | 2.50 |",
+        "| perception-noise | 0 | `physics` | 0123abc | 100.0 | 100.0 | 100.0 | 100.0 | 2.50 |",
+        "| perception-noise | 1 | `seen_1` | 0123abc | 72.5 | 57.5 | 55.0 | 61.7 | 2.50 |",
     ]
     assert (tmp_path / "results_figures" / "fault_sizes.png").stat().st_size > 10000
+    # a fault run with other settings than the clean run (here its budget) is not set beside it
+    fill_dir(tmp_path / "noise_1_budget3", records, dict(search, max_actions=3, faults=Faults(action_noise_cm=1).to_dict()))
+    write_results_doc([tmp_path / n for n in names + ("noise_1_budget3",)], out)
+    assert "noise_1_budget3`" not in out.read_text().split("## Goal success against the size of one fault\n")[1]
     # the same fault on another seed is a series of its own, named so
     fill_dir(tmp_path / "physics_seed1", records, dict(search, seed=1, faults={}))
     fill_dir(tmp_path / "noise_1_seed1", records, dict(search, seed=1, faults=Faults(action_noise_cm=1).to_dict()))
     write_results_doc([tmp_path / n for n in names + ("physics_seed1", "noise_1_seed1")], out)
     section = out.read_text().split("## Goal success against the size of one fault\n")[1]
-    assert "| action-noise (search planner, seed 0) | 2 | `noise_2` |" in section
-    assert "| action-noise (search planner, seed 1) | 1 | `noise_1_seed1` |" in section
+    assert "| action-noise (beside `physics`) | 2 | `noise_2` |" in section
+    assert "| action-noise (beside `physics_seed1`) | 1 | `noise_1_seed1` |" in section
     assert Faults(1, 0.3).single() is None and Faults().single() is None
     assert Faults(missed_detection=0.1).single() == ("missed-detection", 0.1)

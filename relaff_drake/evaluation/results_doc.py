@@ -30,7 +30,7 @@ def _perfect_world_for(d: ResultDir, models: list[ResultDir]) -> ResultDir | Non
     same = [m for m in models if m.run.get("scenes_sha256") == d.run.get("scenes_sha256")]
     planner = d.config.get("planner", "flat")
     same_planner = [m for m in same if m.config.get("planner", "flat") == planner]
-    same_seed = [m for m in same_planner if m.config.get("seed") == d.config.get("seed")]
+    same_seed = [m for m in same_planner if _config(m)["seed"] == _config(d)["seed"]]
     return (same_seed or same_planner or same or models or [None])[0]
 
 
@@ -52,21 +52,39 @@ def _faults_table(rows: list[tuple[str, ResultDir]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _settings_key(d: ResultDir) -> tuple:
-    """What a run's result depends on besides its seed: the settings and the scene list."""
-    config = {k: v for k, v in d.config.items() if k != "seed"}
+def _config(d: ResultDir) -> dict:
+    """A run's settings with the defaults of `relaff eval` filled in (runs from before a setting
+    existed lack its key: a missing planner was Algorithm 1, a missing seed 0)."""
+    return {"seed": 0, "planner": "flat", **d.config}
+
+
+def _settings_key(d: ResultDir, *leave_out: str) -> tuple:
+    """What a run's result depends on besides the settings ``leave_out``: the others and the scene list."""
+    config = {k: v for k, v in _config(d).items() if k not in leave_out}
     return json.dumps(config, sort_keys=True), d.run.get("scenes_sha256")
 
 
-def seed_groups(runs: list[ResultDir]) -> list[list[ResultDir]]:
-    """Complete runs of the same settings and scene list on two or more seeds, in the given order;
-    each group sorted by seed."""
+def _git(d: ResultDir) -> str:
+    return ", ".join(sorted({c.get("git") or "?" for c in d.run.get("commands", [])}) or ["?"])
+
+
+def seed_groups(runs: list[ResultDir]) -> list[tuple[list[ResultDir], list[ResultDir]]]:
+    """Complete runs of the same settings and scene list on two or more seeds, in the given order:
+    (the first run of each seed, sorted by seed; the runs left out because their seed is already
+    in: pooling them would count those episodes twice)."""
     groups: dict = {}
     for r in runs:
         if r.complete:
-            groups.setdefault(_settings_key(r), []).append(r)
-    return [sorted(g, key=lambda r: r.config.get("seed", 0)) for g in groups.values()
-            if len({r.config.get("seed") for r in g}) >= 2]
+            groups.setdefault(_settings_key(r, "seed"), []).append(r)
+    out = []
+    for g in groups.values():
+        by_seed: dict = {}
+        for r in g:
+            by_seed.setdefault(_config(r)["seed"], r)
+        if len(by_seed) >= 2:
+            kept = sorted(by_seed.values(), key=lambda r: _config(r)["seed"])
+            out.append((kept, [r for r in g if r not in kept]))
+    return out
 
 
 def _count(records: list[dict], objects: int | None = None) -> tuple[int, int]:
@@ -86,50 +104,48 @@ def _seeds_table(group: list[ResultDir]) -> str:
     head = ["Run", "Seed", "Code (git)"] + [objects_label(n) for n in counts] + ["All goals"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for d in group:
-        gits = sorted({c.get("git") or "?" for c in d.run.get("commands", [])}) or ["?"]
-        cols = [f"`{d.path.name}`", str(d.config.get("seed")), ", ".join(gits)]
+        cols = [f"`{d.path.name}`", str(_config(d)["seed"]), _git(d)]
         cols += [_ratio(*_count(d.records, n)) for n in counts] + [_ratio(*_count(d.records))]
         lines.append("| " + " | ".join(cols) + " |")
     pooled = [r for d in group for r in d.records]
     k, n = _count(pooled)
     se = 100 * (k / n * (1 - k / n) / n) ** 0.5
-    cols = ["**pooled**", ", ".join(str(d.config.get("seed")) for d in group), ""]
+    cols = ["**pooled**", ", ".join(str(_config(d)["seed"]) for d in group), ""]
     cols += [_ratio(*_count(pooled, c)) for c in counts] + [f"**{_ratio(k, n)}** (± {se:.1f})"]
     lines.append("| " + " | ".join(cols) + " |")
     return "\n".join(lines) + "\n"
 
 
 def fault_size_series(runs: list[ResultDir]) -> dict[str, list[tuple[float, ResultDir]]]:
-    """Complete physics runs with exactly one fault on, by fault, with the clean run of the same
-    planner, seed and scene list at size 0: {fault: [(size, run)]}, sizes ascending; the fault is
-    named by its key, with the planner and seed when its runs have several. A fault none of whose
-    runs has such a clean run is left out (there is nothing to compare it with)."""
-    def key(r):
-        return r.config.get("planner", "flat"), r.config.get("seed"), r.run.get("scenes_sha256")
-
+    """Complete physics runs with exactly one fault on, by fault, each beside the clean run whose
+    settings and scene list are its own but for the faults (the first such run given) at size 0:
+    {fault: [(size, run)]}, sizes ascending. A fault is named by its key, and by its clean run's
+    folder too when it has several series. A fault run without a clean one is left out (there is
+    nothing to compare it with)."""
     physics = [r for r in runs if r.world == "physics" and r.complete]
     clean = {}
     for r in physics:
         if Faults.from_dict(r.config.get("faults", {})).clean:
-            clean.setdefault(key(r), r)
+            clean.setdefault(_settings_key(r, "faults"), r)
     series: dict = {}
     for r in physics:
         one = Faults.from_dict(r.config.get("faults", {})).single()
-        if one is not None and key(r) in clean:
-            series.setdefault((one[0], key(r)), [(0.0, clean[key(r)])]).append((one[1], r))
-    faults = [fault for fault, _k in series]
-    return {(fault if faults.count(fault) == 1 else f"{fault} ({k[0]} planner, seed {k[1]})"):
-            sorted(points, key=lambda p: p[0]) for (fault, k), points in series.items()}
+        base = clean.get(_settings_key(r, "faults"))
+        if one is not None and base is not None:
+            series.setdefault((one[0], base.path.name), [(0.0, base)]).append((one[1], r))
+    faults = [fault for fault, _base in series]
+    return {(fault if faults.count(fault) == 1 else f"{fault} (beside `{base}`)"):
+            sorted(points, key=lambda p: p[0]) for (fault, base), points in series.items()}
 
 
 def _fault_sizes_table(series: dict[str, list[tuple[float, ResultDir]]]) -> str:
     counts = sorted({int(r["objects"]) for points in series.values() for _, d in points for r in d.records})
-    head = ["Fault", "Size", "Run"] + [objects_label(n) for n in counts] + ["All goals", "Actions (mean)"]
+    head = ["Fault", "Size", "Run", "Code (git)"] + [objects_label(n) for n in counts] + ["All goals", "Actions (mean)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for fault, points in series.items():
         for size, d in points:
             s = d.summary
-            cols = [fault, f"{size:g}", f"`{d.path.name}`"]
+            cols = [fault, f"{size:g}", f"`{d.path.name}`", _git(d)]
             cols += [_pct(s["by_objects"].get(str(n), {}).get("goal_success", {}).get("mean")) for n in counts]
             cols += [_pct(s["all_goals"]["goal_success"]["mean"]), f"{s['all_goals']['actions']['mean']:.2f}"]
             lines.append("| " + " | ".join(cols) + " |")
@@ -223,8 +239,8 @@ def write_results_doc(dirs: list[str | Path], out: str | Path, argv: list[str] |
         parts.append(f"\n![Goal success under faults]({fig.relative_to(out.parent).as_posix()})\n")
     if sizes:
         parts.append("## Goal success against the size of one fault\n")
-        parts.append("Runs with one fault alone, beside the clean run of the same planner, seed and scene "
-                     "list (size 0).\n")
+        parts.append("Runs with one fault alone, beside the clean run of the same settings and scene list "
+                     "(size 0). The code column says where a difference may be the code's, not the fault's.\n")
         parts.append(_fault_sizes_table(sizes))
         fig = fault_sizes_figure({f: [(v, d.summary) for v, d in pts] for f, pts in sizes.items()},
                                  fig_dir / "fault_sizes.png")
@@ -233,11 +249,13 @@ def write_results_doc(dirs: list[str | Path], out: str | Path, argv: list[str] |
     if groups:
         parts.append("## The same settings on several seeds\n")
         parts.append("Runs whose settings and scene list agree but for `--seed`: goal success per seed "
-                     "and pooled, with the pooled figure's binomial standard error in points (one "
-                     "120-episode run's is 1-2 points at these rates).\n")
-        for g in groups:
-            parts.append(f"### {_label(g[0])}\n")
-            parts.append(_seeds_table(g))
+                     "and pooled, with the pooled figure's binomial standard error in points.\n")
+        for kept, left_out in groups:
+            parts.append(f"### {_label(kept[0])}\n")
+            parts.append(_seeds_table(kept))
+            if left_out:
+                parts.append("\nNot pooled, their seed being in already: "
+                             + ", ".join(f"`{d.path.name}` (seed {_config(d)['seed']})" for d in left_out) + ".\n")
     for path in recognition:
         data = json.loads((path / "recognition.json").read_text())
         parts.append(f"## `{path.name}`: action recognition (the paper's Tables 5 and 6)\n")
