@@ -38,18 +38,26 @@ def _pct(v) -> str:
     return "-" if v is None else f"{100 * v:.1f}"
 
 
+def _md_table(head: list[str], rows: list[list[str]]) -> str:
+    """A markdown table of the header ``head`` and ``rows``."""
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(cols) + " |" for cols in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _success_cols(s: dict, counts: list[int]) -> list[str]:
+    """A summary's goal success (%) for each number of objects in ``counts``, then over all goals."""
+    return ([_pct(s["by_objects"].get(str(n), {}).get("goal_success", {}).get("mean")) for n in counts]
+            + [_pct(s["all_goals"]["goal_success"]["mean"])])
+
+
 def _faults_table(rows: list[tuple[str, ResultDir]]) -> str:
     counts = sorted({int(n) for _, d in rows for n in d.summary["by_objects"]})
     head = ["Run", "Faults"] + [objects_label(n) for n in counts] + ["All goals", "Episodes", "Raised", "Timed out"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for name, d in rows:
-        s = d.summary
-        cols = [f"`{name}`", str(Faults.from_dict(d.config.get("faults", {})))]
-        cols += [_pct(s["by_objects"].get(str(n), {}).get("goal_success", {}).get("mean")) for n in counts]
-        cols += [_pct(s["all_goals"]["goal_success"]["mean"]), str(s["episodes"]), str(s["errors"]),
-                 str(s["timeouts"])]
-        lines.append("| " + " | ".join(cols) + " |")
-    return "\n".join(lines) + "\n"
+    return _md_table(head, [[f"`{name}`", str(Faults.from_dict(d.config.get("faults", {})))]
+                            + _success_cols(d.summary, counts)
+                            + [str(d.summary["episodes"]), str(d.summary["errors"]), str(d.summary["timeouts"])]
+                            for name, d in rows])
 
 
 def _config(d: ResultDir) -> dict:
@@ -102,18 +110,14 @@ def _seeds_table(group: list[ResultDir]) -> str:
     pooled fraction is also the mean over goals), with the pooled fraction's binomial standard error."""
     counts = sorted({int(r["objects"]) for d in group for r in d.records})
     head = ["Run", "Seed", "Code (git)"] + [objects_label(n) for n in counts] + ["All goals"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for d in group:
-        cols = [f"`{d.path.name}`", str(_config(d)["seed"]), _git(d)]
-        cols += [_ratio(*_count(d.records, n)) for n in counts] + [_ratio(*_count(d.records))]
-        lines.append("| " + " | ".join(cols) + " |")
+    rows = [[f"`{d.path.name}`", str(_config(d)["seed"]), _git(d)]
+            + [_ratio(*_count(d.records, n)) for n in counts] + [_ratio(*_count(d.records))] for d in group]
     pooled = [r for d in group for r in d.records]
     k, n = _count(pooled)
     se = 100 * (k / n * (1 - k / n) / n) ** 0.5
-    cols = ["**pooled**", ", ".join(str(_config(d)["seed"]) for d in group), ""]
-    cols += [_ratio(*_count(pooled, c)) for c in counts] + [f"**{_ratio(k, n)}** (± {se:.1f})"]
-    lines.append("| " + " | ".join(cols) + " |")
-    return "\n".join(lines) + "\n"
+    rows.append(["**pooled**", ", ".join(str(_config(d)["seed"]) for d in group), ""]
+                + [_ratio(*_count(pooled, c)) for c in counts] + [f"**{_ratio(k, n)}** (± {se:.1f})"])
+    return _md_table(head, rows)
 
 
 def fault_size_series(runs: list[ResultDir]) -> dict[str, list[tuple[float, ResultDir]]]:
@@ -141,15 +145,9 @@ def fault_size_series(runs: list[ResultDir]) -> dict[str, list[tuple[float, Resu
 def _fault_sizes_table(series: dict[str, list[tuple[float, ResultDir]]]) -> str:
     counts = sorted({int(r["objects"]) for points in series.values() for _, d in points for r in d.records})
     head = ["Fault", "Size", "Run", "Code (git)"] + [objects_label(n) for n in counts] + ["All goals", "Actions (mean)"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for fault, points in series.items():
-        for size, d in points:
-            s = d.summary
-            cols = [fault, f"{size:g}", f"`{d.path.name}`", _git(d)]
-            cols += [_pct(s["by_objects"].get(str(n), {}).get("goal_success", {}).get("mean")) for n in counts]
-            cols += [_pct(s["all_goals"]["goal_success"]["mean"]), f"{s['all_goals']['actions']['mean']:.2f}"]
-            lines.append("| " + " | ".join(cols) + " |")
-    return "\n".join(lines) + "\n"
+    return _md_table(head, [[fault, f"{size:g}", f"`{d.path.name}`", _git(d)] + _success_cols(d.summary, counts)
+                            + [f"{d.summary['all_goals']['actions']['mean']:.2f}"]
+                            for fault, points in series.items() for size, d in points])
 
 
 def _runs_table(runs: list[ResultDir]) -> str:
@@ -158,16 +156,14 @@ def _runs_table(runs: list[ResultDir]) -> str:
     counts = sorted({int(n) for r in runs for n in r.summary["by_objects"]})
     head = ["Run", "World", "Perception", "Planner", "Faults", "Seed"] + [objects_label(n) for n in counts]
     head += ["All goals", "Episodes"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    rows = []
     for r in runs:
-        s, c = r.summary, r.config
-        cols = [f"`{r.path.name}`", r.world, str(c.get("perception", "?")), str(c.get("planner", "flat")),
-                str(Faults.from_dict(c.get("faults", {}))), str(c.get("seed", "?"))]
-        cols += [_pct(s["by_objects"].get(str(n), {}).get("goal_success", {}).get("mean")) for n in counts]
-        cols += [_pct(s["all_goals"]["goal_success"]["mean"]),
-                 str(s["episodes"]) + ("" if r.complete else f" of {r.run.get('n_scenes')}")]
-        lines.append("| " + " | ".join(cols) + " |")
-    return "\n".join(lines) + "\n"
+        c = r.config
+        rows.append([f"`{r.path.name}`", r.world, str(c.get("perception", "?")), str(c.get("planner", "flat")),
+                     str(Faults.from_dict(c.get("faults", {}))), str(c.get("seed", "?"))]
+                    + _success_cols(r.summary, counts)
+                    + [str(r.summary["episodes"]) + ("" if r.complete else f" of {r.run.get('n_scenes')}")])
+    return _md_table(head, rows)
 
 
 def _machine(m: dict | None) -> str:
