@@ -16,6 +16,13 @@ PANELS = (("goal_success", "Goal success (%)", 100.0), ("motor_success", "Motor 
           ("actions", "Average # of actions", 1.0))
 
 
+def goal_success(summary: dict, counts: list[int]) -> list[float | None]:
+    """A summary's goal success (fraction; None where it has no episodes) for each number of
+    objects in ``counts``, then over all goals."""
+    return ([summary["by_objects"].get(str(n), {}).get("goal_success", {}).get("mean") for n in counts]
+            + [summary["all_goals"]["goal_success"]["mean"]])
+
+
 def _grouped_bars(ax, groups: list[str], series: dict[str, list[float | None]], ylim=None, fmt="%.0f"):
     width = 0.8 / max(1, len(series))
     x = np.arange(len(groups))
@@ -62,9 +69,7 @@ def faults_figure(rows: list[tuple[str, dict]], path: str | Path) -> Path:
     groups = [f"{n} objects" for n in counts] + ["All goals"]
     series = {}
     for label, s in rows:
-        vals = [s["by_objects"].get(str(n), {}).get("goal_success", {}).get("mean") for n in counts]
-        vals.append(s["all_goals"]["goal_success"]["mean"])
-        series[label] = [None if v is None else 100 * v for v in vals]
+        series[label] = [None if v is None else 100 * v for v in goal_success(s, counts)]
     fig, ax = plt.subplots(figsize=(11, 4.5), constrained_layout=True)
     _grouped_bars(ax, groups, series, (0, 110))
     ax.set_ylabel("Goal success (%)")
@@ -90,11 +95,10 @@ def fault_sizes_figure(series: dict[str, list[tuple[float, dict]]], path: str | 
         points = sorted(points, key=lambda p: p[0])
         sizes = [p[0] for p in points]
         counts = sorted({int(n) for _, s in points for n in s["by_objects"]})
-        for n in counts:
-            vals = [s["by_objects"].get(str(n), {}).get("goal_success", {}).get("mean") for _, s in points]
-            ax.plot(sizes, [np.nan if v is None else 100 * v for v in vals], "o-", label=f"{n} objects", alpha=0.8)
-        ax.plot(sizes, [100 * s["all_goals"]["goal_success"]["mean"] for _, s in points], "ks-", lw=2,
-                label="all goals")
+        rows = np.array([[np.nan if v is None else 100 * v for v in goal_success(s, counts)] for _, s in points])
+        for j, n in enumerate(counts):
+            ax.plot(sizes, rows[:, j], "o-", label=f"{n} objects", alpha=0.8)
+        ax.plot(sizes, rows[:, -1], "ks-", lw=2, label="all goals")
         ax.set_xlabel(FAULT_AXES.get(key.split(" (")[0], key))
         ax.set_ylim(0, 105)
         ax.set_xticks(sizes)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from relaff_drake.errors import UserError
 from relaff_drake.evaluation.faults import Faults
-from relaff_drake.evaluation.figures import fault_sizes_figure, faults_figure, figure13
+from relaff_drake.evaluation.figures import fault_sizes_figure, faults_figure, figure13, goal_success
 from relaff_drake.evaluation.provenance import machine_info
 from relaff_drake.evaluation.resultdir import ResultDir, load_result_dir
 from relaff_drake.evaluation.recognition import confusion_table, recognition_table
@@ -47,8 +47,7 @@ def _md_table(head: list[str], rows: list[list[str]]) -> str:
 
 def _success_cols(s: dict, counts: list[int]) -> list[str]:
     """A summary's goal success (%) for each number of objects in ``counts``, then over all goals."""
-    return ([_pct(s["by_objects"].get(str(n), {}).get("goal_success", {}).get("mean")) for n in counts]
-            + [_pct(s["all_goals"]["goal_success"]["mean"])])
+    return [_pct(v) for v in goal_success(s, counts)]
 
 
 def _faults_table(rows: list[tuple[str, ResultDir]]) -> str:
