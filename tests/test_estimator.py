@@ -26,14 +26,20 @@ def seen(oid, x, y, sigma=0.5):
     return ObservedObject(oid, "sprism", x, y, sigma_cm=sigma)
 
 
+def started(objects, seed, sigma=0.5, n=1000):
+    """A filter over ``objects`` [(id, x, y)], its first belief from each object seen where it
+    stands with sd ``sigma``, and the seeded generator the test goes on with."""
+    pf = make_filter(objects, n=n)
+    rng = np.random.default_rng(seed)
+    return pf, pf.initialize([seen(oid, x, y, sigma) for oid, x, y in objects], rng), rng
+
+
 def test_tracks_a_known_motion():
     # o1 is tapped three times; the true displacements are what the world did (within the model's
     # N(10.33, 0.52)); perception sees them with 0.5 cm noise.
     rng_world = np.random.default_rng(7)
-    pf = make_filter([("o1", -30, 35), ("o2", 12, 60)])
-    rng = np.random.default_rng(0)
+    pf, b, rng = started([("o1", -30, 35), ("o2", 12, 60)], 0)
     truth = np.array([-30.0, 35.0])
-    b = pf.initialize([seen("o1", *truth), seen("o2", 12, 60)], rng)
     assert b.step == 0 and b.effect_predicted is None
     for k, d in enumerate((10.8, 9.6, 10.2), start=1):
         predicted_x = b.mean("o1")[0] + 10.33
@@ -53,9 +59,7 @@ def test_tracks_a_known_motion():
 
 def test_missed_detection_keeps_the_prediction():
     # o2 sits in the interaction region of o1's tap: the model moves it by 7.05 + 0.57*8 + 0.02*2.
-    pf = make_filter([("o1", 0, 35), ("o2", 8, 37)])
-    rng = np.random.default_rng(1)
-    b = pf.initialize([seen("o1", 0, 35), seen("o2", 8, 37)], rng)
+    pf, b, rng = started([("o1", 0, 35), ("o2", 8, 37)], 1)
     b = pf.update(b, TAP, [seen("o1", 10.3, 35), ObservedObject.missing("o2")], rng)
     o2 = b.objects["o2"]
     assert not o2.seen and o2.effect_pvalue is None
@@ -71,9 +75,7 @@ def test_missed_detection_keeps_the_prediction():
 
 
 def test_unpredicted_effect_is_reported_and_followed():
-    pf = make_filter([("o1", -30, 35), ("o2", 12, 60)])
-    rng = np.random.default_rng(2)
-    b = pf.initialize([seen("o1", -30, 35), seen("o2", 12, 60)], rng)
+    pf, b, rng = started([("o1", -30, 35), ("o2", 12, 60)], 2)
     # The tap did nothing (the hand missed): o1 is still where it was.
     b = pf.update(b, TAP, [seen("o1", -30, 35), seen("o2", 12, 60)], rng)
     assert b.effect_predicted is False
@@ -88,9 +90,7 @@ def test_unpredicted_effect_is_reported_and_followed():
 
 
 def test_a_small_bump_of_a_neighbour_is_still_a_predicted_effect():
-    pf = make_filter([("o1", -30, 35), ("o2", 12, 60)])
-    rng = np.random.default_rng(4)
-    b = pf.initialize([seen("o1", -30, 35, 0.25), seen("o2", 12, 60, 0.25)], rng)
+    pf, b, rng = started([("o1", -30, 35), ("o2", 12, 60)], 4, sigma=0.25)
     # o2 (no effect in the model) was nudged by 1 cm: within what exploration calls "not moved".
     b1 = pf.update(b, TAP, [seen("o1", -19.7, 35, 0.25), seen("o2", 13, 60, 0.25)], rng)
     assert b1.effect_predicted is True
@@ -100,9 +100,7 @@ def test_a_small_bump_of_a_neighbour_is_still_a_predicted_effect():
 
 
 def test_no_action_update_only_weighs():
-    pf = make_filter([("o1", -30, 35), ("o2", 12, 60)])
-    rng = np.random.default_rng(3)
-    b = pf.initialize([seen("o1", -30, 35), seen("o2", 12, 60)], rng)
+    pf, b, rng = started([("o1", -30, 35), ("o2", 12, 60)], 3)
     b2 = pf.update(b, None, [seen("o1", -29.5, 35), seen("o2", 12, 60)], rng)
     assert b2.step == 0 and b2.action is None and b2.update_id == 1
     assert -29.9 < b2.mean("o1")[0] < -29.5
@@ -110,9 +108,7 @@ def test_no_action_update_only_weighs():
 
 def test_same_seed_same_belief():
     def run(seed):
-        pf = make_filter([("o1", 0, 35), ("o2", 8, 37)], n=300)
-        rng = np.random.default_rng(seed)
-        b = pf.initialize([seen("o1", 0, 35), seen("o2", 8, 37)], rng)
+        pf, b, rng = started([("o1", 0, 35), ("o2", 8, 37)], seed, n=300)
         return pf.update(b, TAP, [seen("o1", 10.3, 35), seen("o2", 19.5, 37)], rng)
 
     a, b = run(5), run(5)
@@ -161,9 +157,7 @@ def test_each_object_is_weighted_by_its_own_sighting():
     # that particle is; weighted object by object, each belief is the Gaussian product of its own
     # prediction and sighting: mean 0.94 of the way to the sighting, sd 0.24 cm.
     objs = [(f"o{i}", -25.0 + 10 * i, 40.0 + (i % 2) * 15) for i in range(1, 7)]
-    pf = make_filter(objs)
-    rng = np.random.default_rng(3)
-    b = pf.initialize([seen(oid, x, y, sigma=1.0) for oid, x, y in objs], rng)
+    pf, b, rng = started(objs, 3, sigma=1.0)
     b = pf.update(b, None, [seen(oid, x + 1.0, y - 1.0, sigma=0.25) for oid, x, y in objs], rng)
     assert b.ess > 30
     k = 1.0 / (1.0 + 0.25**2)  # the posterior's share of the way from the belief to the sighting
@@ -181,9 +175,7 @@ def test_after_an_action_a_sighting_pulls_the_belief_past_the_prediction_by_the_
     # (all particles on one side) cannot hold the belief 3 sigma off a precise sighting.
     from relaff_drake.estimator import PROCESS_NOISE_CM as q
 
-    pf = make_filter([("o1", -30, 35), ("o2", 12, 60)])
-    rng = np.random.default_rng(5)
-    b = pf.initialize([seen("o1", -30, 35, 0.25), seen("o2", 12, 60, 0.25)], rng)
+    pf, b, rng = started([("o1", -30, 35), ("o2", 12, 60)], 5, sigma=0.25)
     b = pf.update(b, TAP, [seen("o1", -19.7, 35, 0.25), seen("o2", 12.9, 60, 0.25)], rng)
     assert b.effect_predicted is True
     prior = 0.25**2 + q**2
