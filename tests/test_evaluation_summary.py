@@ -306,3 +306,28 @@ def test_single_fault_runs_are_tabled_against_their_size_beside_the_clean_run(tm
     assert "| action-noise (beside `physics_seed1`) | 1 | `noise_1_seed1` |" in section
     assert Faults(1, 0.3).single() is None and Faults().single() is None
     assert Faults(missed_detection=0.1).single() == ("missed-detection", 0.1)
+
+
+def test_the_faults_figure_leaves_single_fault_runs_to_the_size_figure(tmp_path, monkeypatch):
+    import relaff_drake.evaluation.results_doc as results_doc
+
+    drawn = []
+    real = results_doc.faults_figure
+
+    def faults_figure(rows, path):
+        drawn.extend(label for label, _ in rows)
+        return real(rows, path)
+
+    monkeypatch.setattr(results_doc, "faults_figure", faults_figure)
+    records = paper_like_records()
+    search = {"world": "physics", "perception": "stereo", "planner": "search", "seed": 0}
+    fill_dir(tmp_path / "physics", records, dict(search, faults={}))
+    fill_dir(tmp_path / "noise_1", records, dict(search, faults=Faults(action_noise_cm=1).to_dict()))
+    fill_dir(tmp_path / "both", records, dict(search, faults=Faults(1, 0.3).to_dict()))
+    write_results_doc([tmp_path / n for n in ("physics", "noise_1", "both")], tmp_path / "results.md")
+    assert [label.split(" ")[0] for label in drawn] == ["physics", "both"]
+    page = (tmp_path / "results.md").read_text()
+    # the table of the faults section still lists it, and the size section draws it
+    assert "| `noise_1` | action-noise=1 |" in page.split("## Goal success under faults")[1]
+    assert (tmp_path / "results_figures" / "faults.png").exists()
+    assert (tmp_path / "results_figures" / "fault_sizes.png").exists()
