@@ -184,7 +184,8 @@ class LoopStep:
     goal_belief: float  # share of the belief in which the goal holds
     plan_seconds: float | None
     command_id: int | None
-    blocked: tuple[str, ...] = ()  # failed actions whose families were set aside (retried only when nothing else applies)
+    blocked: tuple[str, ...] = ()  # failed actions whose families were set aside
+    retried: bool = False  # every applicable action was blocked, so this step planned without the blocks
 
     def to_dict(self) -> dict:
         return {"index": self.index, "belief": self.belief, "action": self.action,
@@ -193,7 +194,7 @@ class LoopStep:
                 "p_goal": None if self.p_goal is None else round(self.p_goal, 4),
                 "goal_belief": round(self.goal_belief, 4),
                 "plan_seconds": None if self.plan_seconds is None else round(self.plan_seconds, 4),
-                "command_id": self.command_id, "blocked": list(self.blocked)}
+                "command_id": self.command_id, "blocked": list(self.blocked), "retried": self.retried}
 
 
 @dataclass(frozen=True)
@@ -340,7 +341,8 @@ class AffordancePlanner(LeafSystem):
         horizon = min(self.horizon, self.max_actions - n_sent)
         result = plan_with(self.planner, domain, ps, episodes=self.episodes, horizon=horizon, rng=rng,
                            first_actions=allowed)
-        if result.best is None and allowed is not None:
+        retried = result.best is None and allowed is not None
+        if retried:
             # every applicable action is blocked: stopping fails for certain, trying one again can
             # only spend budget that stopping forfeits, and may get through (under the action-noise
             # fault a stroke's start varies from try to try; an IK failure on the same belief will
@@ -356,6 +358,6 @@ class AffordancePlanner(LeafSystem):
                                 (st.command.command_id + 1) if st.command is not None else 1, neighbours)
         step = LoopStep(index, belief.to_dict(), best, result.q[best], dict(result.q),
                         result.p_goal, goal_belief, result.seconds, command.command_id,
-                        tuple(str(b.action) for b in blocks))
+                        tuple(str(b.action) for b in blocks), retried)
         report = LoopReport(st.report.steps + (step,), False, None)
         return _State(Phase.WAITING, command, report, belief.update_id, rng, blocks)

@@ -271,6 +271,8 @@ def test_planner_tries_a_blocked_action_again_when_every_action_is_blocked():
     report = planner.GetOutputPort("report").Eval(ctx)
     assert not report.finished and second.command_id == 2
     assert str(second.action).startswith("tap(o1,right,") and report.steps[1].blocked
+    assert report.steps[1].retried and report.steps[1].to_dict()["retried"] is True
+    assert not report.steps[0].retried
 
 
 def test_planner_stops_on_goal_budget_and_no_applicable_action():

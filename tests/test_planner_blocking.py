@@ -96,6 +96,7 @@ def test_an_approach_stop_blocks_the_family_until_o2_or_a_neighbour_moves(world)
     assert sorted(taps(s1, "o2", "right")) == ["tap(o2,right,10)", "tap(o2,right,20)"]
     assert "tap(o1,left,10)" in s1.q_table and "push(o2,left,15)" in s1.q_table
     assert s1.blocked == ("tap(o2,left,20)",) and s1.action not in ("tap(o2,left,10)", "tap(o2,left,20)")
+    assert not s1.retried  # other actions were left: the blocks held
 
     # another action was carried out and moved only the far object: the block stays
     s2 = loop.report(ExecutionStatus(loop.command_id, "done"), scene(o3=(-25.0, 72.0)), seed=1)
