@@ -6,7 +6,9 @@
 Every named scene of the list (all of them without --names) is run as a `relaff eval --world model
 --planner search` episode (planning/model_world.run_episode) on seeds seed0 .. seed0 + seeds - 1,
 once per variant: keyword arguments of planning/sequence_search.plan_open_loop (miss_penalty: what
-a sequence that misses the goal costs beyond -(d + 1); samples, rerank, rerank_samples). The same
+a sequence that misses the goal costs beyond -(d + 1); samples, rerank, rerank_samples), and
+candidates=K,outcomes=M for a planner measured here and not kept (`replanned`: the search's K best
+first actions, each valued by M sampled outcomes with the search planned again from each). The same
 seeds for every variant, so the columns differ by the planner's settings and not by the scenes.
 Prints successes per scene and variant, the totals, the mean number of actions and the planning
 seconds an episode (the variant a worker runs first also pays for compiling each scene's domain).
@@ -15,6 +17,7 @@ seconds an episode (the variant a worker runs first also pays for compiling each
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import multiprocessing
 import time
@@ -29,7 +32,46 @@ from relaff_drake.scene import load_scene_list
 _PLAN_OPEN_LOOP = sequence_search.plan_open_loop
 
 
-KNOBS = {"miss_penalty": float, "samples": int, "rerank": int, "rerank_samples": int}
+KNOBS = {"miss_penalty": float, "samples": int, "rerank": int, "rerank_samples": int,
+         "candidates": int, "outcomes": int}
+
+
+def replanned(domain, start=None, *, horizon: int = 4, candidates: int = 3, outcomes: int = 8, rng=0,
+              first_actions=None, **search):
+    """The search's ``candidates`` best first actions, each valued as the closed loop plays it: its
+    outcome sampled ``outcomes`` times, and from each outcome the open-loop search planned again
+    with one action less (Q = the mean of -1 + that plan's Q; -(d + 1) - miss penalty where the
+    action is not applicable). Measured in session 9 and not kept (docs/benchmarks.md)."""
+    rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    base = _PLAN_OPEN_LOOP(domain, start, horizon=horizon, rng=rng, first_actions=first_actions, **search)
+    if horizon < 2 or base.best is None or base.goal_holds:
+        return base
+    miss = -(horizon + 1 + search.get("miss_penalty", sequence_search.MISS_PENALTY))
+    ranked = sorted(base.p_goal_by_action, key=lambda a: (-base.q[a], -base.p_goal_by_action[a]))[:candidates]
+    ps0 = sequence_search.start_particles(domain, start, rng)
+    eng = domain.engine
+    q, p = {}, {}
+    for a in ranked:
+        col = domain.actions.index(a)
+        ps = sequence_search._draw(ps0, outcomes, rng)
+        _names, app = eng.applicable(ps, domain.applicable_pattern, rng, actions=domain.action_terms)
+        moved = eng.step(ps, domain.action_index[np.full(outcomes, col)], rng)
+        reached, _ = eng.holds(moved, domain.goal_query, rng)
+        values, probabilities = [], []
+        for j in range(outcomes):
+            again = None
+            if app[j, col] and not reached[j]:
+                again = _PLAN_OPEN_LOOP(domain, moved.take(np.array([j])), horizon=horizon - 1, rng=rng, **search)
+            if not app[j, col] or (again is not None and again.best is None):
+                values.append(miss), probabilities.append(0.0)
+            elif again is None:
+                values.append(-1.0), probabilities.append(1.0)
+            else:
+                values.append(-1.0 + again.q[again.best]), probabilities.append(again.p_goal)
+        q[a], p[a] = float(np.mean(values)), float(np.mean(probabilities))
+    best = max(ranked, key=lambda a: (q[a], p[a]))
+    return dataclasses.replace(base, q={**base.q, **q}, best=best, p_goal=p[best],
+                               p_goal_by_action={**base.p_goal_by_action, **p})
 
 
 def variant(text: str) -> dict:
@@ -51,7 +93,8 @@ def _scenes(path: str):
 def episode(job: tuple[str, int, int, int, dict]) -> tuple[int, int, bool, int, float]:
     scenes_path, index, seed, v, settings = job
     # planning.planner.plan_with looks plan_open_loop up in its module at each call
-    sequence_search.plan_open_loop = functools.partial(_PLAN_OPEN_LOOP, **settings)
+    planner = replanned if "candidates" in settings or "outcomes" in settings else _PLAN_OPEN_LOOP
+    sequence_search.plan_open_loop = functools.partial(planner, **settings)
     scene = _scenes(scenes_path)[index]
     r = model_world.run_episode(scene, scene.goal, EpisodeOptions(seed=seed, world="model", perception="truth",
                                                                   planner="search"))
