@@ -305,7 +305,9 @@ def build_closed_loop(scene: Scene, goal, options: LoopOptions, meshcat=None) ->
     estimator = builder.AddSystem(AffordanceStateEstimator(world, colours, seed=options.seed + 1))
     planner = builder.AddSystem(AffordancePlanner(world, options.max_actions, options.episodes, options.horizon,
                                                   seed=options.seed + 2, planner=options.planner))
-    executor = builder.AddSystem(ActionExecutor(motor_skills(), action_noise_cm=options.action_noise_cm,
+    # the IK's random restarts are reseeded for each loop, as for each `relaff act` action: the
+    # MotorSkills are one per process, and without it an episode depended on the episodes before it
+    executor = builder.AddSystem(ActionExecutor(motor_skills(options.seed), action_noise_cm=options.action_noise_cm,
                                                 seed=options.seed))
 
     builder.Connect(observed, estimator.GetInputPort("observed_objects"))

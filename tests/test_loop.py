@@ -3,6 +3,7 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("pydrake")
@@ -59,6 +60,17 @@ def test_the_diagram_is_wired_with_named_systems():
             assert len(sources) == 1, (port.get_name(), sources)
             assert sources[0] in ("perception_faults", "action_executor", "affordance_planner",
                                   "affordance_state_estimator"), (port.get_name(), sources)
+
+
+def test_each_loop_reseeds_the_ik_restarts_so_an_episode_does_not_depend_on_the_ones_before():
+    # The MotorSkills (and their IK's random-restart generator) are one per process: a loop must
+    # start them from its own seed, or what a worker ran before changes its strokes.
+    from diagrams.closed_loop import build_closed_loop
+    from diagrams.run_action import motor_skills
+
+    motor_skills().ik.rng.uniform(size=17)  # as if earlier episodes had drawn restarts
+    build_closed_loop(PAPER, load_goal(1), LoopOptions(perception="truth", model=MODEL, seed=7))
+    assert motor_skills().ik.rng.bit_generator.state == np.random.default_rng(7).bit_generator.state
 
 
 def test_no_applicable_action_ends_cleanly(tmp_path, capsys):
