@@ -56,6 +56,9 @@ def test_eval_refuses_a_malformed_scene_list_naming_the_scene(tmp_path, capsys):
     (["--episode-fn", "evaluation_loops"], "expected MODULE:FUNCTION"),
     (["--episode-fn", "evaluation_loops:perception_faults_only_loop", "--faults", "friction=0.3,missed-detection=0.1"],
      "perception_faults_only_loop does not apply friction_range (it applies: missed_detection, perception_noise_cm)"),
+    (["--world", "model", "--perception", "stereo"], "--perception stereo is for --world physics"),
+    (["--workers", "0"], "workers must be at least 1, got 0"),
+    (["--scheduler", "notanaddress"], "--scheduler notanaddress: not a Dask scheduler address"),
 ])
 def test_eval_refuses_bad_options(scene_list, tmp_path, capsys, args, message):
     assert main(["eval", "--scenes", str(scene_list), *args, "--out", str(tmp_path / "r")]) == 2
@@ -80,9 +83,11 @@ def test_eval_with_a_users_loop_then_report(scene_list, tmp_path, capsys):
     assert main(["eval", "--scenes", str(scene_list), "--episode-fn", "evaluation_loops:seeded_loop",
                  "--perfect-world", str(run), "--out", str(tmp_path / "x")]) == 2
     assert "not a model-world one" in capsys.readouterr().err
-    assert main(["eval", "--scenes", str(scene_list), "--world", "model", "--perception", "truth",
+    # the model world perceives the truth without being told so
+    assert main(["eval", "--scenes", str(scene_list), "--world", "model",
                  "--episode-fn", "evaluation_loops:seeded_loop", "--workers", "1", "--no-progress",
                  "--out", str(model)]) == 0
+    assert json.loads((model / "run.json").read_text())["config"]["perception"] == "truth"
     assert main(["eval", "--scenes", str(scene_list), "--episode-fn", "evaluation_loops:seeded_loop",
                  "--workers", "1", "--no-progress", "--perfect-world", str(model),
                  "--out", str(tmp_path / "clean")]) == 0

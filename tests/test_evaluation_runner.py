@@ -96,12 +96,21 @@ def test_interrupted_run_resumes_without_losing_or_repeating(scenes, tmp_path):
 
 def test_resume_refuses_other_settings_or_scenes(scenes, tmp_path):
     run_episodes(scenes[:2], loops.seeded_loop, tmp_path, config=RunConfig(seed=1), workers=1, progress=False)
-    with pytest.raises(UserError, match="settings differ"):
+    # the message names the setting that differs, not two whole settings dicts
+    with pytest.raises(UserError, match=r"settings differ from the run there: seed: 1 there, 2 now$"):
         run_episodes(scenes[:2], loops.seeded_loop, tmp_path, config=RunConfig(seed=2), workers=1,
                      progress=False, resume=True)
-    with pytest.raises(UserError, match="scene list differ"):
+    with pytest.raises(UserError, match=r"scene list is not the one of the run there \(2 scenes there, 3 now"):
         run_episodes(scenes[:3], loops.seeded_loop, tmp_path, config=RunConfig(seed=1), workers=1,
                      progress=False, resume=True)
+
+
+def test_an_empty_list_and_no_workers_are_refused(scenes, tmp_path):
+    with pytest.raises(UserError, match="scene list is empty"):
+        run_episodes([], loops.seeded_loop, tmp_path / "empty", workers=1, progress=False)
+    with pytest.raises(UserError, match="workers must be at least 1, got 0"):
+        run_episodes(scenes[:1], loops.seeded_loop, tmp_path / "none", workers=0, progress=False)
+    assert not (tmp_path / "empty").exists() and not (tmp_path / "none").exists()
 
 
 def test_scene_without_goal_is_refused(tmp_path):

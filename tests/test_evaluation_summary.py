@@ -10,7 +10,7 @@ from relaff_drake.evaluation.records import append_record, make_record
 from relaff_drake.evaluation.results_doc import write_results_doc
 from relaff_drake.evaluation.resultdir import write_results
 from relaff_drake.evaluation.summary import summarize
-from relaff_drake.evaluation.tables import table8
+from relaff_drake.evaluation.tables import objects_label, table8
 
 # The paper's Table 8 goal successes, per goal, for 2, 3 and 6 objects (10 configurations each):
 # rows 72.5 (9.57), 57.5 (17.07), 55 (23.8).
@@ -331,3 +331,7 @@ def test_the_faults_figure_leaves_single_fault_runs_to_the_size_figure(tmp_path,
     assert "| `noise_1` | action-noise=1 |" in page.split("## Goal success under faults")[1]
     assert (tmp_path / "results_figures" / "faults.png").exists()
     assert (tmp_path / "results_figures" / "fault_sizes.png").exists()
+
+
+def test_row_labels_say_object_in_the_singular():
+    assert objects_label(1) == "One object" and objects_label(6) == "Six objects" and objects_label(20) == "20 objects"

@@ -144,6 +144,11 @@ def test_recognize_eval_command(program, tmp_path, capsys):
     assert "relaff recognize-eval --model" in text
     assert main(["recognize-eval", "--model", str(tmp_path / "none.dc"), "--world", "model"]) == 2
     assert "no such file" in capsys.readouterr().err
+    # without --model, the shipped program (the command names none)
+    assert main(["recognize-eval", "--world", "model", "--settings", "1", "--samples", "100", "--no-progress",
+                 "--out", str(out / "default")]) == 0
+    default = json.loads((out / "default" / "recognition.json").read_text())
+    assert default["command"].startswith("relaff recognize-eval --model models/affordances/default.dc ")
 
 
 @pytest.mark.slow

@@ -14,8 +14,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--world", choices=("physics", "model"), default="physics",
                         help="physics: the Drake simulation; model: sample from the learned program "
                              "(the paper's perfect world)")
-    parser.add_argument("--perception", choices=("stereo", "truth"), default="stereo",
-                        help="stereo cameras, or the true poses (ablation)")
+    parser.add_argument("--perception", choices=("stereo", "truth"), default=None,
+                        help="stereo cameras, or the true poses (ablation); default: stereo in physics, "
+                             "truth in the model world (which has no cameras)")
     parser.add_argument("--model", default=None, metavar="M.dc",
                         help="the affordance program to plan with (default: the loop's, models/affordances/default.dc)")
     parser.add_argument("--max-actions", type=int, default=4, help="action budget per episode (default 4)")
@@ -74,6 +75,11 @@ def run(args) -> int:
     from relaff_drake.evaluation.tables import table8
     from relaff_drake.scene import load_scene_list
 
+    if args.perception is None:
+        args.perception = "truth" if args.world == "model" else "stereo"
+    if args.world == "model" and args.perception != "truth":
+        raise UserError("--world model samples the program's own outcomes and sees the true state, with no "
+                        "cameras: --perception stereo is for --world physics")
     faults = parse_faults(args.faults)
     config = RunConfig(seed=args.seed, max_actions=args.max_actions, world=args.world,
                        perception=args.perception, faults=faults, timeout_s=args.timeout, planner=args.planner,

@@ -59,7 +59,8 @@ def robot_domain():
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--model", required=True, help="the learned affordance program (.dc, from `relaff learn`)")
+    parser.add_argument("--model", default=None,
+                        help="the learned affordance program (.dc, from `relaff learn`; default models/affordances/default.dc)")
     parser.add_argument("--settings", type=int, default=200, help="number of random settings (default 200)")
     parser.add_argument("--objects", type=int, default=6, help="objects per setting (default 6)")
     parser.add_argument("--world", choices=("physics", "model"), default="physics",
@@ -100,8 +101,10 @@ def run(args) -> int:
         raise UserError("--sigma must be > 0")
     if not 0 <= args.outlier_p < 1 or not args.outlier_sd > 0:
         raise UserError("--outlier-p must be in [0, 1) and --outlier-sd > 0")
-    if not Path(args.model).is_file():
-        raise UserError(f"--model {args.model}: no such file")
+    from planning.domain import DEFAULT_MODEL, ROOT, model_path
+
+    model = str(model_path(args.model))  # the default, or a clear error for a missing file
+    model_text = args.model or str(DEFAULT_MODEL.relative_to(ROOT))
     # the assumed noise: the world's own (0.5 cm) and the noise added to the observation
     sigma = args.sigma if args.sigma is not None else (0.5 ** 2 + args.perception_noise ** 2) ** 0.5
     noise = NoiseModel(sigma, args.outlier_p, args.outlier_sd)
@@ -109,7 +112,7 @@ def run(args) -> int:
     execute = physics_executor() if args.world == "physics" else None
     domain = robot_domain() if args.candidates == "applicable" else None
     settings = [generate_setting(i, args.objects, args.seed) for i in range(args.settings)]
-    records = run_trials(settings, args.model, workers=args.workers, progress=not args.no_progress,
+    records = run_trials(settings, model, workers=args.workers, progress=not args.no_progress,
                          world=args.world, samples=args.samples, noise=noise, domain=domain,
                          perception_noise_cm=args.perception_noise, seed=args.seed, execute=execute)
     summary = summarize_recognition(records)
@@ -124,7 +127,7 @@ def run(args) -> int:
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        command = (f"relaff recognize-eval --model {args.model} --settings {args.settings} --objects {args.objects} "
+        command = (f"relaff recognize-eval --model {model_text} --settings {args.settings} --objects {args.objects} "
                    f"--world {args.world} --candidates {args.candidates} --samples {args.samples} "
                    f"--sigma {sigma:g} --outlier-p {args.outlier_p:g} --outlier-sd {args.outlier_sd:g} "
                    f"--perception-noise {args.perception_noise:g} --seed {args.seed} --workers {args.workers} "

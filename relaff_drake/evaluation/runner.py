@@ -183,11 +183,14 @@ def prepare_run_dir(out_dir: Path, scenes: list[Scene], config: RunConfig, resum
                         "continue that run, or choose another --out")
     if run_path.exists() and (records or resume):
         old = json.loads(run_path.read_text())
-        for key in ("config", "scenes_sha256"):
-            if old.get(key) != run[key]:
-                what = "scene list" if key == "scenes_sha256" else "settings"
-                raise UserError(f"{out_dir}: cannot resume: the {what} differ from the run there "
-                                f"(there: {old.get(key)}, now: {run[key]})")
+        if old.get("scenes_sha256") != run["scenes_sha256"]:
+            raise UserError(f"{out_dir}: cannot resume: the scene list is not the one of the run there "
+                            f"({old.get('n_scenes')} scenes there, {len(scenes)} now, or their contents differ)")
+        there, now = old.get("config") or {}, run["config"]
+        changed = [k for k in sorted(set(there) | set(now)) if there.get(k) != now.get(k)]
+        if changed:
+            raise UserError(f"{out_dir}: cannot resume: settings differ from the run there: "
+                            + "; ".join(f"{k}: {there.get(k)!r} there, {now.get(k)!r} now" for k in changed))
         run = {**old, **run}
     run_path.write_text(json.dumps(run, indent=2) + "\n")
     (out_dir / SCENES_FILE).write_text(json.dumps([s.to_dict() for s in scenes], indent=2) + "\n")
@@ -338,6 +341,9 @@ def _dask_client(workers: int, scheduler: str | None):
             client = Client(scheduler, timeout="10s")
         except (OSError, TimeoutError) as e:
             raise UserError(f"cannot reach the Dask scheduler at {scheduler}: {e}") from None
+        except ValueError as e:  # e.g. no port: Dask's parser refuses the address before connecting
+            raise UserError(f"--scheduler {scheduler}: not a Dask scheduler address "
+                            f"(expected e.g. tcp://HOST:8786): {e}") from None
     else:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=logging.ERROR)
@@ -399,9 +405,11 @@ def run_episodes(scenes: list[Scene], episode_fn: EpisodeFn, out_dir: str | Path
     for i, scene in enumerate(scenes):
         if scene.goal is None:
             raise UserError(f"{scene.source}: scene {i} has no 'goal'; every scene of an evaluation needs one")
-    workers = workers or os.cpu_count() or 1
-    if workers < 1:
+    if not scenes:
+        raise UserError("the scene list is empty: an evaluation needs at least one scene")
+    if workers is not None and workers < 1:
         raise UserError(f"workers must be at least 1, got {workers}")
+    workers = workers or os.cpu_count() or 1
     out_dir = Path(out_dir)
     with ExitStack() as stack:
         # Connect first: an unreachable scheduler leaves the result folder untouched.

@@ -31,7 +31,7 @@ def _markdown(rows: list[list[str]]) -> str:
 
 
 def objects_label(n: int) -> str:
-    return f"{NUMBER_WORDS.get(n, str(n))} objects"
+    return f"{NUMBER_WORDS.get(n, str(n))} {'object' if n == 1 else 'objects'}"
 
 
 def table8(summary: dict, perfect_world: dict | None = None) -> str:
