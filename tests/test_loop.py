@@ -185,3 +185,22 @@ def test_a_users_goal_file_is_planned_for_and_judged_on_the_truth(tmp_path):
     assert true_goal_holds(goal, PAPER, {"o1": (10, 45, 0), "o2": (12, 55, 0)})
     r = run_loop(PAPER, goal, LoopOptions(perception="truth", model=MODEL, episodes=200))
     assert r.success and r.reason == "goal" and r.final["o1"][1] > 40
+
+
+@pytest.mark.slow
+def test_a_physics_episode_is_the_same_after_another_episode_in_the_process():
+    # The audit's case: eval/paper.json's g4_n6_c00 failed after g1_n2_c00 in the same worker and
+    # succeeded alone, because the IK's restarts went on from the first episode's draws.
+    from relaff_drake.scene import load_scene_list
+
+    scenes = {s.name: s for s in load_scene_list(Path(__file__).parent.parent / "eval" / "paper.json")}
+    seeds = {"g4_n6_c00": 2433002481, "g1_n2_c00": 2968811710}  # their seeds in `relaff eval --seed 0`
+
+    def episode(name):
+        rec = run_episode(scenes[name], scenes[name].goal, EpisodeOptions(seed=seeds[name], planner="search"))
+        steps = [{k: v for k, v in step.items() if k != "plan_seconds"} for step in rec["steps"]]  # wall time
+        return {"steps": steps, **{k: rec[k] for k in ("success", "actions", "sim_seconds", "motor_ok_steps")}}
+
+    first = episode("g4_n6_c00")
+    episode("g1_n2_c00")
+    assert episode("g4_n6_c00") == first
