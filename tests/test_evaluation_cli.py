@@ -97,5 +97,6 @@ def test_eval_with_a_users_loop_then_report(scene_list, tmp_path, capsys):
     assert main(["report", str(tmp_path / "clean"), str(run), str(model), "--out", str(page)]) == 0
     text = page.read_text()
     assert "Goal success under faults" in text and "missed-detection=0.1" in text
+    assert f"| `clean` | `{scene_list}` | physics |" in text  # the runs at a glance name each run's list
     assert text.count("![Figure 13") == 3 and (tmp_path / "docs" / "results_figures" / "faults.png").exists()
     assert main(["report", str(tmp_path / "nothing"), "--out", str(page)]) == 2

@@ -75,6 +75,15 @@ def _git(d: ResultDir) -> str:
     return ", ".join(sorted({c.get("git") or "?" for c in d.run.get("commands", [])}) or ["?"])
 
 
+def _scene_list(d: ResultDir) -> str:
+    """The --scenes of the run's command, else its scene list's digest (the list itself is in DIR)."""
+    for c in d.run.get("commands", []):
+        words = shlex.split(c.get("command", ""))
+        if "--scenes" in words[:-1]:
+            return f"`{words[words.index('--scenes') + 1]}`"
+    return f"sha256 {str(d.run.get('scenes_sha256', '?'))[:8]}"
+
+
 def seed_groups(runs: list[ResultDir]) -> list[tuple[list[ResultDir], list[ResultDir]]]:
     """Complete runs of the same settings and scene list on two or more seeds, in the given order:
     (the first run of each seed, sorted by seed; the runs left out because their seed is already
@@ -153,15 +162,15 @@ def _runs_table(runs: list[ResultDir]) -> str:
     """One row per run: its settings and goal success by number of objects (the sections below
     have the rest)."""
     counts = sorted({int(n) for r in runs for n in r.summary["by_objects"]})
-    head = ["Run", "World", "Perception", "Planner", "Faults", "Seed"] + [objects_label(n) for n in counts]
-    head += ["All goals", "Episodes"]
+    head = ["Run", "Scenes", "World", "Perception", "Planner", "Faults", "Seed"] + [objects_label(n) for n in counts]
+    head += ["All goals", "Episodes", "Code (git)"]
     rows = []
     for r in runs:
         c = r.config
-        rows.append([f"`{r.path.name}`", r.world, str(c.get("perception", "?")), str(c.get("planner", "flat")),
-                     str(Faults.from_dict(c.get("faults", {}))), str(c.get("seed", "?"))]
+        rows.append([f"`{r.path.name}`", _scene_list(r), r.world, str(c.get("perception", "?")),
+                     str(c.get("planner", "flat")), str(Faults.from_dict(c.get("faults", {}))), str(c.get("seed", "?"))]
                     + _success_cols(r.summary, counts)
-                    + [str(r.summary["episodes"]) + ("" if r.complete else f" of {r.run.get('n_scenes')}")])
+                    + [str(r.summary["episodes"]) + ("" if r.complete else f" of {r.run.get('n_scenes')}"), _git(r)])
     return _md_table(head, rows)
 
 
