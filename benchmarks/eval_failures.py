@@ -10,6 +10,8 @@ For each folder (its episodes.jsonl; notes as the AffordanceStateEstimator write
 - the effects the model did not predict (the estimator's "did not predict" notes), of the object
   acted on and of the others, and of the others how many moved (> 1.5 cm in truth) while the model
   says a non-interacting object stays put;
+- with two folders or more, how many episodes of each took the same actions as in the first folder
+  and ended the same way (success or not): a re-run of the same command at other code;
 - with --beliefs, how the estimator's beliefs sat: the median effective sample after an action by
   number of objects, and how far each seen object's belief ended from its sighting where the effect
   was predicted (median, 99th percentile, the count beyond 0.5 cm, of which with a sighting sd
@@ -137,6 +139,13 @@ def main(argv=None) -> int:
     for row in ROWS:
         if any(c[row] for c in counts) or row in ("episodes", "success"):
             print(f"| {row} | " + " | ".join(str(c[row]) for c in counts) + " |")
+    if len(args.folders) > 1:
+        runs = [{e["name"]: e for e in map(json.loads, (f / "episodes.jsonl").read_text().splitlines())}
+                for f in args.folders]
+        for row, same in (("same actions as the first", lambda a, b: a["actions"] == b["actions"]),
+                          ("same outcome as the first", lambda a, b: a["success"] == b["success"])):
+            cells = ["-"] + [str(sum(n in r and same(runs[0][n], r[n]) for n in runs[0])) for r in runs[1:]]
+            print(f"| {row} | " + " | ".join(cells) + " |")
     if args.beliefs:
         tables = [beliefs(f) for f in args.folders]
         print("\n| | " + " | ".join(str(f) for f in args.folders) + " |")
