@@ -184,8 +184,9 @@ def prepare_run_dir(out_dir: Path, scenes: list[Scene], config: RunConfig, resum
     if run_path.exists() and (records or resume):
         old = json.loads(run_path.read_text())
         if old.get("scenes_sha256") != run["scenes_sha256"]:
-            raise UserError(f"{out_dir}: cannot resume: the scene list is not the one of the run there "
-                            f"({old.get('n_scenes')} scenes there, {len(scenes)} now, or their contents differ)")
+            how = (f"{old.get('n_scenes')} scenes there, {len(scenes)} now" if old.get("n_scenes") != len(scenes)
+                   else f"the same {len(scenes)} scenes in number, other in content")
+            raise UserError(f"{out_dir}: cannot resume: the scene list is not the one of the run there ({how})")
         there, now = old.get("config") or {}, run["config"]
         changed = [k for k in sorted(set(there) | set(now)) if there.get(k) != now.get(k)]
         if changed:
