@@ -34,6 +34,9 @@ def main(argv=None) -> int:
                     help="--solvable-p values, highest first (default 0.8)")
     ap.add_argument("--max-actions", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0, help="the seed --solvable was (or would be) run with")
+    ap.add_argument("--model", default=None,
+                    help="the program the search judges with, as relaff scenes --model (default: the shipped "
+                         "models/affordances/default.dc; models/affordances/idealised.dc: a person's exact moves)")
     ap.add_argument("--results", type=Path, nargs="*", default=[],
                     help="relaff eval folders run on this list: their successes per band")
     args = ap.parse_args(argv)
@@ -43,7 +46,7 @@ def main(argv=None) -> int:
     band = {}  # scene name -> index of the highest threshold it passes (len(thresholds): none)
     passed, total = collections.Counter(), collections.Counter()
     for t_index, threshold in enumerate(thresholds):
-        solvable = load_solvable(SimpleNamespace(seed=args.seed, max_actions=args.max_actions), None, threshold)
+        solvable = load_solvable(SimpleNamespace(seed=args.seed, max_actions=args.max_actions), args.model, threshold)
         for s in scenes:
             if s.name in band:
                 continue
@@ -54,7 +57,8 @@ def main(argv=None) -> int:
         total[s.goal, len(s.objects)] += 1
         for t_index in range(len(thresholds)):
             passed[s.goal, len(s.objects), t_index] += band[s.name] <= t_index
-    print(f"{args.scenes}: plans of <= {args.max_actions} actions ({time.monotonic() - t0:.0f} s)\n")
+    print(f"{args.scenes}: plans of <= {args.max_actions} actions on {args.model or 'the shipped program'} "
+          f"({time.monotonic() - t0:.0f} s)\n")
     heads = [f"p >= {t:g}" for t in thresholds]
     print("| goal | objects | " + " | ".join(heads) + " |")
     print("|---|---|" + "---|" * len(heads))

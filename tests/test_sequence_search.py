@@ -147,3 +147,48 @@ def test_a_particle_on_which_the_next_action_is_not_applicable_reaches_nothing_m
     # the coin leaves x < 5 half of the time: then the push cannot follow, and the goal is missed
     assert r.best == "push(o1,right,25)" and r.q[r.best] == -1.0
     assert r.q["tap(o1,left,10)"] == pytest.approx(-(0.5 * 2 + 0.5 * 3), abs=0.06)
+
+
+IDEALISED_DC = "models/affordances/idealised.dc"
+
+
+def test_the_idealised_program_carries_the_object_its_stroke_less_the_hands_gap():
+    # models/affordances/idealised.dc: the hand comes down PRE_ACTION_GAP_CM off the face and moves
+    # D, so the object goes D - gap, exactly; the file's 2 cm must be the motor skills' gap
+    from planning.motor_skills import PRE_ACTION_GAP_CM
+    from relaff_drake.dc import Program, VectorEngine
+    from relaff_drake.scene import parse_scene
+
+    for action, dx, dy in (("tap(o1,right,20)", 20, 0), ("tap(o1,left,10)", -10, 0), ("push(o1,both,25)", 0, 25)):
+        p = Program()
+        p.add_file(IDEALISED_DC)
+        p.add_scene(parse_scene({"frame": "table", "objects": [{"id": "o1", "model": "sprism_a", "x": 0, "y": 30}]}, "s"))
+        eng = VectorEngine(p)
+        rng = np.random.default_rng(0)
+        ps = eng.step(eng.prior(2, rng), action, rng)
+        x, y = (eng.get(ps, f"{c}(o1):t")[0] for c in ("coordX", "coordY"))
+        gap = PRE_ACTION_GAP_CM
+        np.testing.assert_allclose(x, np.sign(dx) * (abs(dx) - gap) if dx else 0.0)
+        np.testing.assert_allclose(y, 30 + (dy - gap if dy else 0.0))
+
+
+def test_relaff_scenes_solvable_with_the_idealised_program_sees_a_blocked_row():
+    # goal 2 (small prisms left of big ones, +x) with a big prism right of two small ones in a row:
+    # tapping it leftwards twice would pass them if boxes went through one another; they are carried
+    # along instead (transition.dc), so there is no plan in four actions. With the small prisms
+    # behind it, out of its path, the taps solve the same scene.
+    from types import SimpleNamespace
+
+    from relaff_drake.commands.scenes import load_solvable
+    from relaff_drake.scene import parse_scene
+
+    solvable = load_solvable(SimpleNamespace(seed=0, max_actions=4), IDEALISED_DC, 0.8)
+
+    def scene(y2, y3):
+        return parse_scene({"frame": "table", "name": "row", "goal": 2, "objects": [
+            {"id": "o1", "model": "bprism_a", "x": 24.6, "y": 48.9},
+            {"id": "o2", "model": "sprism_a", "x": 19.4, "y": y2},
+            {"id": "o3", "model": "sprism_a", "x": 10.5, "y": y3}]}, "row")
+
+    assert not solvable(scene(50.8, 51.5))
+    assert solvable(scene(62.0, 62.0))

@@ -86,13 +86,15 @@ def add_arguments(parser) -> None:
     parser.add_argument("--reachable", action="store_true",
                         help="keep only scenes whose every object some arm can reach (needs the IK reachability maps)")
     parser.add_argument("--solvable", action="store_true",
-                        help="keep only scenes the robot has a plan for within --max-actions: an open-loop search on "
-                             "the learned model with the IK action spaces (implies --reachable)")
+                        help="keep only scenes the robot has a plan for within --max-actions: an open-loop search with "
+                             "the IK action spaces on --model (implies --reachable)")
     parser.add_argument("--solvable-p", type=float, default=0.8, metavar="P",
                         help="--solvable: the probability the robot's best plan must reach the goal with (default 0.8: "
                              "a scene a person would set as solvable, not one that takes luck)")
     parser.add_argument("--model", default=None,
-                        help="the affordance program --solvable searches with (default models/affordances/default.dc)")
+                        help="the affordance program --solvable searches with (default: the learned "
+                             "models/affordances/default.dc; models/affordances/idealised.dc: every action does exactly "
+                             "what it says, so the robot's model does not judge its own scenes)")
     parser.add_argument("--out", required=True, help="the scene list to write (JSON)")
 
 

@@ -13,8 +13,11 @@ it accepts have no plan the robot could carry out (an object only the right arm 
 move right). `relaff scenes --solvable` therefore also asks the robot's own domain: a scene is kept
 only when an open-loop search on the learned program (planning/sequence_search.py) finds a sequence
 within the budget that reaches the goal with probability >= --solvable-p (0.8, re-estimated on
-fresh samples). The hook is passed in by the command layer, so this core module imports no upper
-layer.
+fresh samples). With `--model models/affordances/idealised.dc` the search runs on the robot's
+actions with their idealised effects (each moves its object exactly the stroke less the hand's
+approach gap, boxes carried along where struck) instead of the learned ones: the scenes a person
+who knows the robot's arms would set, judged without the model the evaluation tests. The hook is
+passed in by the command layer, so this core module imports no upper layer.
 
 Every scene is built as a scene-format.md dict and validated by `relaff_drake.scene.parse_scene`
 (on the table, no overlaps). Each configuration draws from its own generator seeded by
