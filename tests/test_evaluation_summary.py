@@ -94,10 +94,10 @@ def test_single_goal_rows_have_no_std():
     assert "| Two objects | 80.00 | 1.00 | 50.00 | 80.00 |" in text
 
 
-def fill_dir(path, records, config):
+def fill_dir(path, records, config, scenes_sha256="abc"):
     path.mkdir(parents=True)
     (path / "run.json").write_text(json.dumps({
-        "config": config, "scenes_sha256": "abc", "n_scenes": 120,
+        "config": config, "scenes_sha256": scenes_sha256, "n_scenes": 120,
         "commands": [{"command": f"relaff eval --out {path.name}", "started_utc": "2026-12-12T14:00:00+00:00",
                       "git": "0123abc"}],
         "machine": {"platform": "Linux-test", "cpu": "Test CPU", "cores": 2, "python": "3.11"}}))
@@ -310,7 +310,7 @@ def test_single_fault_runs_are_tabled_against_their_size_beside_the_clean_run(tm
     assert Faults(missed_detection=0.1).single() == ("missed-detection", 0.1)
 
 
-def test_the_faults_figure_leaves_single_fault_runs_to_the_size_figure(tmp_path, monkeypatch):
+def test_the_faults_figure_leaves_single_fault_runs_and_other_scene_lists_out(tmp_path, monkeypatch):
     import relaff_drake.evaluation.results_doc as results_doc
 
     drawn = []
@@ -326,9 +326,12 @@ def test_the_faults_figure_leaves_single_fault_runs_to_the_size_figure(tmp_path,
     fill_dir(tmp_path / "physics", records, dict(search, faults={}))
     fill_dir(tmp_path / "noise_1", records, dict(search, faults=Faults(action_noise_cm=1).to_dict()))
     fill_dir(tmp_path / "both", records, dict(search, faults=Faults(1, 0.3).to_dict()))
-    write_results_doc([tmp_path / n for n in ("physics", "noise_1", "both")], tmp_path / "results.md")
+    # a clean run on another scene list is no baseline for these faults: neither drawn nor tabled
+    fill_dir(tmp_path / "other_list", records, dict(search, faults={}), scenes_sha256="def")
+    write_results_doc([tmp_path / n for n in ("physics", "noise_1", "both", "other_list")], tmp_path / "results.md")
     assert [label.split(" ")[0] for label in drawn] == ["physics", "both"]
     page = (tmp_path / "results.md").read_text()
+    assert "| `other_list` |" not in page.split("## Goal success under faults")[1]
     # the table of the faults section still lists it, and the size section draws it
     assert "| `noise_1` | action-noise=1 |" in page.split("## Goal success under faults")[1]
     assert (tmp_path / "results_figures" / "faults.png").exists()

@@ -232,7 +232,9 @@ def write_results_doc(dirs: list[str | Path], out: str | Path, argv: list[str] |
     faulted = [r for r in runs if not Faults.from_dict(r.config.get("faults", {})).clean]
     sizes = fault_size_series(runs)
     if faulted:
-        clean = [r for r in runs if r.world == "physics" and r not in faulted]
+        # the clean baselines: physics runs on a scene list some fault run was made on
+        lists = {r.run.get("scenes_sha256") for r in faulted}
+        clean = [r for r in runs if r.world == "physics" and r not in faulted and r.run.get("scenes_sha256") in lists]
         rows = [(r.path.name, r) for r in clean + faulted]
         parts.append("## Goal success under faults, beside the clean run\n")
         parts.append(_faults_table(rows))
