@@ -172,6 +172,33 @@ def test_the_idealised_program_carries_the_object_its_stroke_less_the_hands_gap(
         np.testing.assert_allclose(y, 30 + (dy - gap if dy else 0.0))
 
 
+def test_the_idealised_program_carries_a_box_struck_on_the_corner_half_of_the_time():
+    # transition.dc leaves a corner contact (footprints overlapping across the stroke, neither centre
+    # across the other's face) to the learned clauses; with none, the boxes would pass through each
+    # other. The big prism tapped 20 cm left from x = 10 ends at -8; the small one, 9.7 cm aside,
+    # is carried to touching (-8 - (4 + 4) / 2) or passed, half of the time each, as in exploration.
+    # The same tap from 28.4 ends short of it.
+    from relaff_drake.dc import Program, VectorEngine
+    from relaff_drake.scene import parse_scene
+
+    def after(x1):
+        p = Program()
+        p.add_file(IDEALISED_DC)
+        p.add_scene(parse_scene({"frame": "table", "objects": [{"id": "o1", "model": "bprism_a", "x": x1, "y": 45.4},
+                                                              {"id": "o2", "model": "sprism_a", "x": -1.0, "y": 55.1}]}, "s"))
+        eng = VectorEngine(p)
+        rng = np.random.default_rng(0)
+        ps = eng.step(eng.prior(4000, rng), "tap(o1,left,20)", rng)
+        return eng.get(ps, "coordX(o1):t")[0], eng.get(ps, "coordX(o2):t")[0]
+
+    x1, x2 = after(10.0)
+    np.testing.assert_allclose(x1, -8.0)
+    assert set(np.round(x2, 6)) == {-12.0, -1.0} and abs((x2 == -12.0).mean() - 0.5) < 0.03
+    x1, x2 = after(28.4)
+    np.testing.assert_allclose(x1, 10.4)
+    np.testing.assert_allclose(x2, -1.0)
+
+
 def test_relaff_scenes_solvable_with_the_idealised_program_sees_a_blocked_row():
     # goal 2 (small prisms left of big ones, +x) with a big prism right of two small ones in a row:
     # tapping it leftwards twice would pass them if boxes went through one another; they are carried
