@@ -133,9 +133,9 @@ def test_result_folder_and_results_page(tmp_path):
     assert "## Goal success under faults, beside the clean run" in page
     assert "| `noisy` | perception-noise=1 | 50.0 | 50.0 | - | 50.0 | 60 | 0 | 0 |" in page
     glance = page.split("## The runs at a glance: goal success (%)\n")[1].split("## ")[0]
-    assert ("| `physics` | sha256 abc | physics | stereo | flat | none | ? | 72.5 | 57.5 | 55.0 | 61.7 | 120 | 0123abc |"
+    assert ("| `physics` | sha256 abc | physics | stereo | flat | none | 0 | 72.5 | 57.5 | 55.0 | 61.7 | 120 | 0123abc |"
             in glance)
-    assert ("| `noisy` | sha256 abc | physics | stereo | flat | perception-noise=1 | ? | 50.0 | 50.0 | - | 50.0 "
+    assert ("| `noisy` | sha256 abc | physics | stereo | flat | perception-noise=1 | 0 | 50.0 | 50.0 | - | 50.0 "
             "| 60 of 120 | 0123abc |" in glance)
     for name in ("physics_figure13.png", "model_figure13.png", "noisy_figure13.png", "faults.png"):
         assert (tmp_path / "docs" / "results_figures" / name).stat().st_size > 10000

@@ -166,9 +166,9 @@ def _runs_table(runs: list[ResultDir]) -> str:
     head += ["All goals", "Episodes", "Code (git)"]
     rows = []
     for r in runs:
-        c = r.config
+        c = _config(r)  # a run from before a setting was recorded shows the default it ran with
         rows.append([f"`{r.path.name}`", _scene_list(r), r.world, str(c.get("perception", "?")),
-                     str(c.get("planner", "flat")), str(Faults.from_dict(c.get("faults", {}))), str(c.get("seed", "?"))]
+                     str(c["planner"]), str(Faults.from_dict(c.get("faults", {}))), str(c["seed"])]
                     + _success_cols(r.summary, counts)
                     + [str(r.summary["episodes"]) + ("" if r.complete else f" of {r.run.get('n_scenes')}"), _git(r)])
     return _md_table(head, rows)
