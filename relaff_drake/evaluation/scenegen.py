@@ -15,7 +15,8 @@ only when an open-loop search on the learned program (planning/sequence_search.p
 within the budget that reaches the goal with probability >= --solvable-p (0.8, re-estimated on
 fresh samples). With `--model models/affordances/idealised.dc` the search runs on the robot's
 actions with their idealised effects (each moves its object exactly the stroke less the hand's
-approach gap, boxes carried along where struck) instead of the learned ones: the scenes a person
+approach gap; a box struck face on is carried along, one struck on the corner carried or passed as
+often as in exploration) instead of the learned ones: the scenes a person
 who knows the robot's arms would set, judged without the model the evaluation tests. The hook is
 passed in by the command layer, so this core module imports no upper layer.
 
