@@ -193,19 +193,21 @@ def footprint_extent_cm(belief: ObjectBelief, axis: tuple[float, float]) -> floa
     return float(proj.max() - proj.min())
 
 
-def hand_strokes(action: Action, belief: ObjectBelief) -> list[HandStroke]:
+def hand_strokes(action: Action, belief: ObjectBelief, extra_gap_cm: float = 0.0) -> list[HandStroke]:
     """The hand stroke(s) of ``action`` on an object believed to be at ``belief``.
 
     Args:
         action: tap/push with arm and distance (cm).
         belief: the object's believed centre, yaw, size and uncertainty (table frame, cm).
+        extra_gap_cm: start this much further back still (LEAN_EXTRA_GAPS_CM).
     Returns:
         One HandStroke per arm used (left first for the two-arm push). The stroke starts
-        approach_gap_cm before the landmark point and ends where it would from PRE_ACTION_GAP_CM.
+        approach_gap_cm (+ extra_gap_cm) before the landmark point and ends where it would from
+        PRE_ACTION_GAP_CM.
     """
     u = action.direction  # table frame unit vector
     lm = landmark_cm(u, belief)
-    gap = approach_gap_cm(u, belief)
+    gap = approach_gap_cm(u, belief) + extra_gap_cm
     start = lm - np.array(u) * gap
     d_W = table_to_world_vector(u[0], u[1])
     d_W = d_W / np.linalg.norm(d_W)
@@ -286,6 +288,18 @@ STROKE_CUT_SHORT = "stroke cut short: the hand left the arm's reach"
 # The plan's note when the wider gap of an uncertain belief (approach_gap_cm) put the pre-action
 # pose out of reach and the nominal PRE_ACTION_GAP_CM was used.
 NOMINAL_GAP = "the uncertain belief's wider gap was out of reach: the nominal gap was used"
+# Where the arm must fold to reach (the tall big prisms near the robot, pushed by the arm of the
+# other side), the paddle at the pre-action pose can lean past the object's face although its
+# contact point is the gap behind it; it then came down on the box's top back edge and the force
+# trigger stopped the approach (benchmarks/approach_contacts.py: 5 such pushes, 8 stops in the
+# physics evaluations of sessions 9-10; docs/benchmarks.md). Then the hand comes down further back
+# by the first of these that the arm reaches with the paddle behind the face (the stroke grows by
+# as much, so it ends where it would). Leans up to LEAN_TOLERANCE_CM are common and harmless (the
+# paddle's top over the gap, at y 40-50 cm); the ones that stopped leaned 0.3-0.8 cm. The wider gap
+# moves the descent that much beyond push_blocked/2's band in planning/applicability.dc.
+LEAN_EXTRA_GAPS_CM = (1.0, 2.0)
+LEAN_TOLERANCE_CM = 0.2
+LEANED_BACK = "the paddle leaned past the object's face at the pre-action pose: the hand came down {:g} cm further back"
 
 
 @dataclass
@@ -601,14 +615,24 @@ class MotorSkills:
         # belief asks for may start the hand beyond the arm's reach (the action spaces are mapped
         # for PRE_ACTION_GAP_CM): then the nominal gap is tried, and the plan says so.
         if strokes is None:
+            gap_belief = belief
             strokes = hand_strokes(action, belief)
             q_pre, failed = self._solve_starts(strokes, q_now)
             if failed is not None and belief.std_cm != (0.0, 0.0):
-                nominal = hand_strokes(action, replace(belief, std_cm=(0.0, 0.0)))
+                gap_belief = replace(belief, std_cm=(0.0, 0.0))
+                nominal = hand_strokes(action, gap_belief)
                 q_nominal, failed_nominal = self._solve_starts(nominal, q_now)
                 if failed_nominal is None:
                     strokes, q_pre, failed = nominal, q_nominal, None
                     notes.append(NOMINAL_GAP)
+            if failed is None and self._leans_past_face(strokes, q_pre, action, belief):
+                for extra in LEAN_EXTRA_GAPS_CM:
+                    wider = hand_strokes(action, gap_belief, extra_gap_cm=extra)
+                    q_wide, failed_wide = self._solve_starts(wider, q_now)
+                    if failed_wide is None and not self._leans_past_face(wider, q_wide, action, belief):
+                        strokes, q_pre = wider, q_wide
+                        notes.append(LEANED_BACK.format(extra))
+                        break
         else:
             q_pre, failed = self._solve_starts(strokes, q_now)
         if failed is not None:
@@ -692,6 +716,17 @@ class MotorSkills:
     def _front_m(self, s: HandStroke, q: np.ndarray) -> float:
         """How far the paddle of stroke ``s``'s hand reaches along the stroke's direction at q (m)."""
         return float(np.max(self._corners_W(s.arm, q) @ s.direction_W))
+
+    def _leans_past_face(self, strokes: list[HandStroke], q: np.ndarray, action: Action,
+                         belief: ObjectBelief) -> bool:
+        """Whether an acting hand's paddle at q reaches past the object's face (its landmark point,
+        along the stroke) by more than LEAN_TOLERANCE_CM."""
+        lm = landmark_cm(action.direction, belief)
+        for s in strokes:
+            face_m = float(table_to_world_point(lm[0], lm[1], 0.0) @ s.direction_W)
+            if float(np.max(self._corners_W(s.arm, q) @ s.direction_W)) > face_m + LEAN_TOLERANCE_CM / 100:
+                return True
+        return False
 
     def _hits(self, strokes: list[HandStroke], q: np.ndarray, boxes: tuple[BoxObstacle, ...]) -> bool:
         """Whether an acting hand's paddle at q enters one of ``boxes``."""

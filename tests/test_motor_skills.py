@@ -325,3 +325,25 @@ def test_applicability_push_room_matches_the_descending_paddle(skills):
                     p = world_to_table_point(X_WH.multiply(M.PADDLE_POINTS_H.T).T)
                     ys += list(p[p[:, 2] < lowest_box_cm, 1] - back)
             assert ys and -far < min(ys) and max(ys) < -near, (arm, x, y, min(ys), max(ys))
+
+
+def test_a_paddle_leaning_past_the_face_comes_down_further_back(skills):
+    # The left arm pushing a big prism near the robot on the right side must fold: at the nominal
+    # pre-action pose its paddle leaned 0.4 cm past the box's back face and came down on the box's
+    # top edge, and the force trigger stopped the approach (eval/physics g3_n3_c02, in every
+    # physics run). The hand now comes down further back and the stroke is made.
+    from diagrams.run_action import simulate_action
+    from relaff_drake.scene import parse_scene
+
+    belief = M.ObjectBelief(-16.5, 25.1, 0.0, (4.0, 14.5, 9.0))
+    action = parse_action("push(o1,left,25)")
+    assert skills._leans_past_face(M.hand_strokes(action, belief), skills._solve_starts(
+        M.hand_strokes(action, belief), skills.q_home)[0], action, belief)
+    plan = skills.plan(action, belief, skills.q_home)
+    assert plan.notes == [M.LEANED_BACK.format(1.0)]
+    scene = parse_scene({"objects": [{"id": "o1", "model": "bprism_a", "x": -16.5, "y": 25.1}]}, "s")
+    out = simulate_action(scene, action)
+    assert out.status.stopped_by_force is None
+    assert 20.0 < out.displacement("o1")[1] < 26.0
+    # an ordinary push keeps the nominal gap
+    assert skills.plan(parse_action("push(o1,left,15)"), M.ObjectBelief(0.0, 40.0, 0.0, SPRISM), skills.q_home).notes == []

@@ -1,0 +1,85 @@
+"""What the robot's hands touch while one action runs: the first contact of every pair of bodies.
+
+    .venv/bin/python benchmarks/approach_contacts.py SCENE.json --action "push(o2,left,25)"
+
+`relaff act` says only that the hand's force trigger stopped the approach; this says on what. It
+simulates the action as `relaff act` does (diagrams/run_action.py: the station and the
+ActionExecutor, the object's true pose as the belief) and, at every simulator step where a hand
+feels a force, lists each new pair of geometries in contact (hydroelastic or point contact) with
+the time, where (table frame, cm) and the force, then the executor's final status.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scene", help="a scene file (JSON, scene-format.md)")
+    ap.add_argument("--action", required=True, help='e.g. "push(o2,left,25)"')
+    ap.add_argument("--max-time", type=float, default=8.0, help="simulated seconds at most (default 8)")
+    args = ap.parse_args(argv)
+
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import EventStatus
+
+    import diagrams.run_action as run_action
+    from diagrams.station import StationScenario
+    from relaff_drake.actions import parse_action
+    from relaff_drake.frames import world_to_table_point
+    from relaff_drake.scene import load_scene
+
+    scene, action = load_scene(args.scene), parse_action(args.action)
+    scenario = StationScenario(scene)
+    diagram, station, _executor = run_action.build_action_diagram(scenario, None,
+                                                                  run_action.motor_skills(scenario.seed))
+    plant = station.GetSubsystemByName("plant")
+    inspector = station.GetSubsystemByName("scene_graph").model_inspector()
+    simulator = Simulator(diagram)
+    root = simulator.get_mutable_context()
+    others = tuple(run_action.belief_from_truth(scene, o) for o in scene.ids if o != action.obj)
+    command = run_action.ActionCommand(action, run_action.belief_from_truth(scene, action.obj), 1, others)
+    diagram.GetInputPort("executor.command").FixValue(root, command)
+    hand_force = station.GetOutputPort("robot.hand_force")
+    status = diagram.GetOutputPort("executor.status")
+    seen: set = set()
+    print("| t (s) | contact | where (table x, y, z cm) | force (N) | hand force left, right (N) |")
+    print("|---|---|---|---|---|")
+
+    def report(context, pair, point_W, force_N, hands):
+        if pair in seen:
+            return
+        seen.add(pair)
+        x, y, z = world_to_table_point(point_W)
+        print(f"| {context.get_time():.3f} | {pair[0]} / {pair[1]} | ({x:.1f}, {y:.1f}, {z:.1f}) | {force_N:.1f} "
+              f"| {hands[0]:.1f}, {hands[1]:.1f} |")
+
+    def monitor(context):
+        hands = hand_force.Eval(station.GetMyContextFromRoot(context))
+        if max(hands) > 0.0:
+            results = plant.get_contact_results_output_port().Eval(plant.GetMyContextFromRoot(context))
+            for i in range(results.num_hydroelastic_contacts()):
+                info = results.hydroelastic_contact_info(i)
+                surface = info.contact_surface()
+                report(context, (inspector.GetName(surface.id_M()), inspector.GetName(surface.id_N())),
+                       surface.centroid(), float(np.linalg.norm(info.F_Ac_W().translational())), hands)
+            for i in range(results.num_point_pair_contacts()):
+                info = results.point_pair_contact_info(i)
+                pair = (plant.get_body(info.bodyA_index()).name(), plant.get_body(info.bodyB_index()).name())
+                report(context, pair, info.contact_point(), float(np.linalg.norm(info.contact_force())), hands)
+        if status.Eval(context).finished:
+            return EventStatus.ReachedTermination(diagram, "action finished")
+        return EventStatus.DidNothing()
+
+    simulator.set_monitor(monitor)
+    simulator.Initialize()
+    simulator.AdvanceTo(args.max_time)
+    print(f"\n{status.Eval(root)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
