@@ -294,9 +294,10 @@ NOMINAL_GAP = "the uncertain belief's wider gap was out of reach: the nominal ga
 # trigger stopped the approach (benchmarks/approach_contacts.py: 5 such pushes, 8 stops in the
 # physics evaluations of sessions 9-10; docs/benchmarks.md). Then the hand comes down further back
 # by the first of these that the arm reaches with the paddle behind the face (the stroke grows by
-# as much, so it ends where it would). Leans up to LEAN_TOLERANCE_CM are common and harmless (the
-# paddle's top over the gap, at y 40-50 cm); the ones that stopped leaned 0.3-0.8 cm. The wider gap
-# moves the descent that much beyond push_blocked/2's band in planning/applicability.dc.
+# as much, so it ends where it would). Leans of up to LEAN_TOLERANCE_CM are common (7% of push poses
+# on a 4 cm grid lean at all, most by less, far from the robot too) and stopped nothing; the ones
+# that stopped leaned 0.3-0.8 cm. The wider gap moves the descent that much beyond push_blocked/2's
+# band in planning/applicability.dc.
 LEAN_EXTRA_GAPS_CM = (1.0, 2.0)
 LEAN_TOLERANCE_CM = 0.2
 LEANED_BACK = "the paddle leaned past the object's face at the pre-action pose: the hand came down {:g} cm further back"

@@ -16,9 +16,9 @@ within the budget that reaches the goal with probability >= --solvable-p (0.8, r
 fresh samples). With `--model models/affordances/idealised.dc` the search runs on the robot's
 actions with their idealised effects (each moves its object exactly the stroke less the hand's
 approach gap; a box struck face on is carried along, one struck on the corner carried or passed as
-often as in exploration) instead of the learned ones: the scenes a person
-who knows the robot's arms would set, judged without the model the evaluation tests. The hook is
-passed in by the command layer, so this core module imports no upper layer.
+often as in exploration) instead of the learned ones: the scenes a person who knows the robot's
+arms would set, judged without the model the evaluation tests. The hook is passed in by the command
+layer, so this core module imports no upper layer.
 
 Every scene is built as a scene-format.md dict and validated by `relaff_drake.scene.parse_scene`
 (on the table, no overlaps). Each configuration draws from its own generator seeded by
