@@ -723,11 +723,8 @@ class MotorSkills:
         """Whether an acting hand's paddle at q reaches past the object's face (its landmark point,
         along the stroke) by more than LEAN_TOLERANCE_CM."""
         lm = landmark_cm(action.direction, belief)
-        for s in strokes:
-            face_m = float(table_to_world_point(lm[0], lm[1], 0.0) @ s.direction_W)
-            if float(np.max(self._corners_W(s.arm, q) @ s.direction_W)) > face_m + LEAN_TOLERANCE_CM / 100:
-                return True
-        return False
+        face_W = table_to_world_point(lm[0], lm[1], 0.0)
+        return any(self._front_m(s, q) > float(face_W @ s.direction_W) + LEAN_TOLERANCE_CM / 100 for s in strokes)
 
     def _hits(self, strokes: list[HandStroke], q: np.ndarray, boxes: tuple[BoxObstacle, ...]) -> bool:
         """Whether an acting hand's paddle at q enters one of ``boxes``."""

@@ -337,8 +337,8 @@ def test_a_paddle_leaning_past_the_face_comes_down_further_back(skills):
 
     belief = M.ObjectBelief(-16.5, 25.1, 0.0, (4.0, 14.5, 9.0))
     action = parse_action("push(o1,left,25)")
-    assert skills._leans_past_face(M.hand_strokes(action, belief), skills._solve_starts(
-        M.hand_strokes(action, belief), skills.q_home)[0], action, belief)
+    strokes = M.hand_strokes(action, belief)
+    assert skills._leans_past_face(strokes, skills._solve_starts(strokes, skills.q_home)[0], action, belief)
     plan = skills.plan(action, belief, skills.q_home)
     assert plan.notes == [M.LEANED_BACK.format(1.0)]
     scene = parse_scene({"objects": [{"id": "o1", "model": "bprism_a", "x": -16.5, "y": 25.1}]}, "s")
