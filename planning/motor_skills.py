@@ -301,6 +301,34 @@ NOMINAL_GAP = "the uncertain belief's wider gap was out of reach: the nominal ga
 LEAN_EXTRA_GAPS_CM = (1.0, 2.0)
 LEAN_TOLERANCE_CM = 0.2
 LEANED_BACK = "the paddle leaned past the object's face at the pre-action pose: the hand came down {:g} cm further back"
+# A tap's paddle, level and 14 cm long, runs from 11 cm on the robot's side of the object's centre
+# to 3.5 cm on the far side and turns by up to 10 degrees about the vertical: at the pre-action
+# pose, or coming down onto it from behind or straight, it can reach over a neighbour beside the
+# hand and come down on its top edge (4 of the 5 stopped tap approaches of the physics evaluations
+# at 98aa6b6 that replay from their records; benchmarks/approach_contacts.py, docs/benchmarks.md).
+# Then the pre-action pose and a straight descent are solved again with every paddle corner behind
+# the face of each such neighbour that the contact point lies furthest outside of (keep_out_plane),
+# where the arm can; elsewhere nothing changes.
+KEPT_OFF = "the paddle would have come down on a neighbour: it was turned to keep off it"
+# The plane lies this much beyond the box's margin, so that IK's solutions on it (the cost pulls the
+# paddle there) count as clear of the box within the solver's tolerance.
+KEEP_OUT_SLACK_M = 0.002
+
+
+def keep_out_plane(p_W: np.ndarray, box: BoxObstacle) -> tuple[np.ndarray, float] | None:
+    """The vertical plane (u_W, limit) along the side face of ``box`` (its margin and KEEP_OUT_SLACK_M
+    beyond) that the point p_W lies furthest outside of, as ArmIK.solve's ``behind`` takes it: points
+    c with c . u_W <= limit lie on p_W's side. None where p_W lies inside the box's footprint."""
+    c, s = math.cos(box.yaw_rad), math.sin(box.yaw_rad)
+    axes = (np.array([c, s, 0.0]), np.array([-s, c, 0.0]))  # the box's x and y axes, world
+    d = p_W - box.centre_W
+    local = np.array([float(d @ axes[0]), float(d @ axes[1])])
+    outside = np.abs(local) - box.half_m[:2]
+    i = int(np.argmax(outside))
+    if outside[i] <= 0.0:
+        return None
+    n = np.sign(local[i]) * axes[i]  # the face's outward normal
+    return -n, -float(box.centre_W @ n + box.half_m[i] + KEEP_OUT_SLACK_M)
 
 
 @dataclass
@@ -366,7 +394,7 @@ class ArmIK:
 
     def solve(self, arm: str, kind: str | None, p_WC: np.ndarray, d_W: np.ndarray | None,
               q_seed: np.ndarray, restarts: int = IK_RESTARTS, finger_mode: str | None = None,
-              behind: tuple[np.ndarray, float] | None = None) -> np.ndarray | None:
+              behind: Sequence[tuple[np.ndarray, float]] = ()) -> np.ndarray | None:
         """Joint angles putting ``arm``'s contact point at p_WC with its ``kind`` face towards d_W.
 
         The other arm keeps its angles from ``q_seed``; the solution stays close to ``q_seed``.
@@ -378,8 +406,8 @@ class ArmIK:
             q_seed: 14 joint angles to start from (and stay near).
             restarts: random restarts after a failed first try (per finger mode).
             finger_mode: "level" | "down" (FINGER_MODES), or None to try both.
-            behind: (u_W, limit): every paddle corner c keeps c . u_W <= limit (m), i.e. stays
-                behind a vertical plane across the horizontal unit vector u_W.
+            behind: planes (u_W, limit): every paddle corner c keeps c . u_W <= limit (m), i.e.
+                stays behind each vertical plane across its horizontal unit vector u_W.
         Returns:
             14 joint angles, or None when no solution was found.
         """
@@ -399,7 +427,8 @@ class ArmIK:
                     return result.GetSolution(q)
         return None
 
-    def _program(self, arm, kind, p_WC, d_W, q_seed, mode, behind=None):
+    def _program(self, arm, kind, p_WC, d_W, q_seed, mode, behind=()):
+        from pydrake.math import RigidTransform, RotationMatrix
         from pydrake.multibody.inverse_kinematics import InverseKinematics
 
         ik = InverseKinematics(self.plant, with_joint_limits=True)
@@ -421,10 +450,7 @@ class ArmIK:
         for corner in PADDLE_CORNERS_H:
             ik.AddPositionConstraint(H, corner, W, np.array([-np.inf, -np.inf, TABLE_CLEARANCE_M]),
                                      np.array([np.inf, np.inf, np.inf]))
-        if behind is not None:
-            from pydrake.math import RigidTransform, RotationMatrix
-
-            u, limit = behind
+        for u, limit in behind:
             X_WA = RigidTransform(RotationMatrix(np.column_stack([u, np.cross([0.0, 0.0, 1.0], u), [0, 0, 1.0]])),
                                   np.zeros(3))  # frame A's x axis along u
             for corner in PADDLE_CORNERS_H:
@@ -461,12 +487,14 @@ class MotorSkills:
 
     def _line(self, strokes: list[HandStroke], starts: dict, ends: dict, q0: np.ndarray,
               duration: float, name: str, guarded: bool, allow_short: bool = False,
-              keep_face: bool = True) -> tuple[Segment, bool]:
+              keep_face: bool = True, behind: dict | None = None) -> tuple[Segment, bool]:
         """Straight Cartesian lines of every stroke's hand from starts[arm] to ends[arm] (world).
 
         With ``allow_short`` a line that leaves the arm's reach ends at its last reachable knot
-        (the flag returned says so); ``keep_face`` keeps the action's face orientation.
+        (the flag returned says so); ``keep_face`` keeps the action's face orientation;
+        ``behind[arm]``: planes that hand's paddle keeps behind (ArmIK.solve).
         """
+        behind = behind or {}
         length = max(float(np.linalg.norm(ends[s.arm] - starts[s.arm])) for s in strokes)
         n = max(2, int(math.ceil(length / KNOT_SPACING_M)) + 1)
         taus = np.linspace(0.0, 1.0, n)
@@ -477,10 +505,11 @@ class MotorSkills:
             sv = float(min_jerk(np.array(tau)))
             for s in strokes:
                 p = starts[s.arm] + (ends[s.arm] - starts[s.arm]) * sv
+                planes = behind.get(s.arm, ())
                 sol = self.ik.solve(s.arm, s.kind, p, s.direction_W if keep_face else None, q, restarts=1,
-                                    finger_mode=modes[s.arm])
+                                    finger_mode=modes[s.arm], behind=planes)
                 if sol is None and keep_face:
-                    sol = self._from_map(s, p, q)
+                    sol = self._from_map(s, p, q, planes)
                 if sol is None:
                     if allow_short:
                         return Segment(name, np.array(times), np.array(knots), guarded), True
@@ -492,7 +521,8 @@ class MotorSkills:
             times.append(tau * duration)
         return Segment(name, np.array(times), np.array(knots), guarded), False
 
-    def _from_map(self, s: HandStroke, p_W: np.ndarray, q: np.ndarray) -> np.ndarray | None:
+    def _from_map(self, s: HandStroke, p_W: np.ndarray, q: np.ndarray,
+                  behind: Sequence[tuple[np.ndarray, float]] = ()) -> np.ndarray | None:
         """IK at p_W started from the reachability map's posture there; refused if it jumps."""
         from planning.reachability import seed_posture
 
@@ -501,22 +531,25 @@ class MotorSkills:
             return None
         guess = q.copy()
         guess[self.ik.arm_index[s.arm]] = seed7
-        sol = self.ik.solve(s.arm, s.kind, p_W, s.direction_W, guess, restarts=0)
+        sol = self.ik.solve(s.arm, s.kind, p_W, s.direction_W, guess, restarts=0, behind=behind)
         if sol is None or np.max(np.abs(sol - q)) > MAX_KNOT_JUMP_RAD:
             return None
         return sol
 
-    def _solve_starts(self, strokes: list[HandStroke], q: np.ndarray) -> tuple[np.ndarray, HandStroke | None]:
+    def _solve_starts(self, strokes: list[HandStroke], q: np.ndarray,
+                      behind: dict | None = None) -> tuple[np.ndarray, HandStroke | None]:
         """The pre-action posture of every stroke's hand in turn from q, and the first stroke whose
-        pre-action pose has no IK solution (None: all have one)."""
+        pre-action pose has no IK solution (None: all have one); ``behind`` as for ``_line``."""
+        behind = behind or {}
         for s in strokes:
-            sol = self._solve_start(s, q)
+            sol = self._solve_start(s, q, behind.get(s.arm, ()))
             if sol is None:
                 return q, s
             q = sol
         return q, None
 
-    def _solve_start(self, s: HandStroke, q: np.ndarray) -> np.ndarray | None:
+    def _solve_start(self, s: HandStroke, q: np.ndarray,
+                     behind: Sequence[tuple[np.ndarray, float]] = ()) -> np.ndarray | None:
         """IK for a stroke's pre-action pose, in the finger mode that also reaches the stroke's end.
 
         Starts from the reachability map's stored posture there when there is one (so that the
@@ -530,7 +563,8 @@ class MotorSkills:
             guess[self.ik.arm_index[s.arm]] = seed7
         first = None
         for mode in FINGER_MODES:
-            sol = self.ik.solve(s.arm, s.kind, s.start_W, s.direction_W, guess, restarts=2, finger_mode=mode)
+            sol = self.ik.solve(s.arm, s.kind, s.start_W, s.direction_W, guess, restarts=2, finger_mode=mode,
+                                behind=behind)
             if sol is None:
                 continue
             first = first if first is not None else sol
@@ -550,7 +584,7 @@ class MotorSkills:
         more than BEHIND_SLACK_M: a hand rising beside the object turns its fingers away from it;
         the line also ends where a paddle would enter one of the boxes ``avoid``."""
         starts = {s.arm: self.ik.contact_point_W(s.arm, s.kind, q0) for s in strokes}
-        limits = {s.arm: (s.direction_W, self._front_m(s, q0) + BEHIND_SLACK_M) if behind else None
+        limits = {s.arm: ((s.direction_W, self._front_m(s, q0) + BEHIND_SLACK_M),) if behind else ()
                   for s in strokes}
         length = max(float(np.linalg.norm(ends[s.arm] - starts[s.arm])) for s in strokes)
         if length < 1e-3:
@@ -648,24 +682,39 @@ class MotorSkills:
         # q_now to the climb's top a move that keeps the paddles above the boxes (``_high_move``).
         starts = {s.arm: s.start_W for s in strokes}
 
-        def descent_from(back_m: float) -> Segment:
+        def descent_from(q_at: np.ndarray, back_m: float, planes: dict | None = None) -> Segment:
             above = {s.arm: s.start_W + np.array([0, 0, APPROACH_LIFT_M]) - s.direction_W * back_m
                      for s in strokes}
-            return self._line(strokes, starts, above, q_pre, DESCENT_S, "approach", guarded=True,
-                              allow_short=True)[0]
+            return self._line(strokes, starts, above, q_at, DESCENT_S, "approach", guarded=True,
+                              allow_short=True, behind=planes)[0]
+
+        def hits(knots, boxes) -> bool:
+            return any(self._hits(strokes, q, boxes) for q in knots)
 
         # The way there keeps off the neighbours too: keeping off the object only, the rise from
         # the descent's top swept through a neighbour in the physics evaluation of session 4.
         others = tuple(BoxObstacle.from_belief(n) for n in neighbours)
         avoid = (BoxObstacle.from_belief(belief),) + others
-        descent = descent_from(APPROACH_BACK_M)
+        descent = descent_from(q_pre, APPROACH_BACK_M)
         # Coming down from behind, the tilted paddle can brush the top of a neighbour on that side
         # (3 taps of 271 actions in a physics evaluation of session 5, each stopped by the force
         # trigger): then it comes straight down, where that clears them.
-        if any(self._hits(strokes, q, others) for q in descent.knots):
-            straight = descent_from(0.0)
-            if not any(self._hits(strokes, q, others) for q in straight.knots):
+        if hits(descent.knots, others):
+            straight = descent_from(q_pre, 0.0)
+            if not hits(straight.knots, others):
                 descent = straight
+            else:
+                # Else the paddle reaches over a neighbour at the pre-action pose or right above
+                # it: turn it to keep off (KEPT_OFF).
+                touched = [b for b in others if hits(straight.knots, (b,))]
+                planes = {s.arm: tuple(p for p in (keep_out_plane(s.start_W, b) for b in touched) if p is not None)
+                          for s in strokes}
+                q_kept, failed = self._solve_starts(strokes, q_now, planes)
+                if failed is None and not self._leans_past_face(strokes, q_kept, action, belief):
+                    kept = descent_from(q_kept, 0.0, planes)
+                    if not hits(kept.knots, others):
+                        q_pre, descent = q_kept, kept
+                        notes.append(KEPT_OFF)
         top = self._up(strokes, descent.knots[-1], TRANSIT_HEIGHT_M)
         # Rising with the fingers kept from swinging towards the object, else (near the body the
         # folded arm cannot) any way that misses it: whichever gets the paddle higher.

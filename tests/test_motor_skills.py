@@ -258,6 +258,46 @@ def test_a_tap_comes_straight_down_where_coming_from_behind_would_brush_a_neighb
     assert not brushes(skills.plan(action, o5, skills.q_home, neighbours=[o4]))
 
 
+def test_keep_out_plane_is_the_face_the_point_lies_furthest_outside_of():
+    box = M.BoxObstacle(np.array([0.10, 0.40, 0.0]), 0.0, np.array([0.02, 0.08, 0.09]))
+    u, limit = M.keep_out_plane(np.array([0.13, 0.42, 0.05]), box)  # 1 cm beyond the +X face
+    np.testing.assert_allclose(u, [-1, 0, 0])
+    assert limit == pytest.approx(-(0.12 + M.KEEP_OUT_SLACK_M))  # points with X >= 0.122 m
+    u, limit = M.keep_out_plane(np.array([0.11, 0.30, 0.05]), box)  # 2 cm short of the -Y face
+    np.testing.assert_allclose(u, [0, 1, 0])
+    assert limit == pytest.approx(0.32 - M.KEEP_OUT_SLACK_M)
+    turned = M.BoxObstacle(box.centre_W, math.pi / 2, box.half_m)  # its x axis along world Y
+    u, _ = M.keep_out_plane(np.array([0.10, 0.44, 0.05]), turned)
+    np.testing.assert_allclose(u, [0, -1, 0], atol=1e-12)
+    assert M.keep_out_plane(np.array([0.10, 0.40, 0.05]), box) is None  # inside its footprint
+
+
+def test_a_tap_paddle_that_would_come_down_on_a_neighbour_is_turned_to_keep_off_it(skills):
+    # The physics evaluations' g3_n2_c09 (the idealised list, both seeds): tapping o1 towards the
+    # right with the left arm, the level paddle's far end reached over the near corner of the big
+    # prism o2 beside the hand, straight down as from behind, and the force trigger stopped the
+    # approach on o2's top edge. The paddle is now kept behind o2's near face and the tap is made.
+    from diagrams.run_action import simulate_action
+    from relaff_drake.scene import parse_scene
+
+    action = parse_action("tap(o1,left,10)")
+    o1 = M.ObjectBelief(12.9, 33.3, 0.0, (4.0, 9.0, 7.5), (0.25, 0.25))
+    o2 = M.ObjectBelief(19.6, 45.61, 0.0, (4.0, 16.0, 8.0), (0.25, 0.25))
+    (stroke,) = M.hand_strokes(action, o1)
+    o2_box = (M.BoxObstacle.from_belief(o2, margin_m=0.0),)
+    plan = skills.plan(action, o1, skills.q_home, neighbours=[o2])
+    assert plan.notes == [M.KEPT_OFF]
+    assert not any(skills._hits([stroke], q, o2_box) for q, _, _ in _samples(skills, plan.segments[0], "left", n=300))
+    start = skills.ik.contact_point_W("left", "tap", plan.segments[1].knots[0])
+    assert np.abs(start - stroke.start_W).max() < M.POSITION_TOL_M + 1e-4  # the same pre-action pose
+    scene = parse_scene({"objects": [{"id": "o1", "model": "sprism_b", "x": 12.9, "y": 33.3},
+                                     {"id": "o2", "model": "bprism_b", "x": 19.6, "y": 45.61}]}, "s")
+    out = simulate_action(scene, action)
+    assert out.status.stopped_by_force is None  # was "approach"
+    assert -10.0 < out.displacement("o1")[0] < -6.0
+    assert np.hypot(*out.displacement("o2")) < 0.5
+
+
 def test_near_push_is_not_stopped_and_moves_its_object():
     from diagrams.run_action import simulate_action
     from relaff_drake.scene import parse_scene
