@@ -1,6 +1,11 @@
 """What the robot's hands touch while one action runs: the first contact of every pair of bodies.
 
     .venv/bin/python benchmarks/approach_contacts.py SCENE.json --action "push(o2,left,25)"
+    .venv/bin/python benchmarks/approach_contacts.py --step eval/physics g3_n2_c09 1
+
+(--step: the action of step 1 of episode g3_n2_c09 in that `relaff eval` folder, on the true
+poses the step was decided on: its record's "truth" and "truth_yaw_deg". Records written before the
+yaws were recorded, in session 11, replay step 0 only.)
 
 `relaff act` says only that the hand's force trigger stopped the approach; this says on what. It
 simulates the action as `relaff act` does (diagrams/run_action.py: the station and the
@@ -12,14 +17,49 @@ the time, where (table frame, cm) and the force, then the executor's final statu
 from __future__ import annotations
 
 import argparse
+import json
+from pathlib import Path
 
 import numpy as np
 
 
+def recorded_step(folder: Path, episode: str, step: int):
+    """The true scene and the action of ``step`` of ``episode`` in a relaff eval result folder."""
+    from relaff_drake.actions import parse_action
+    from relaff_drake.scene import parse_scene
+
+    scenes = {s["name"]: s for s in json.loads((folder / "scenes.json").read_text())}
+    records = [json.loads(line) for line in (folder / "episodes.jsonl").read_text().splitlines()]
+    found = [r for r in records if r["name"] == episode]
+    if episode not in scenes or not found:
+        raise SystemExit(f"{folder}: no episode {episode!r}")
+    steps = found[-1]["steps"]
+    if not 0 <= step < len(steps) or not steps[step].get("action"):
+        raise SystemExit(f"{folder}: episode {episode} has no action at step {step} "
+                         f"(its actions: {found[-1]['actions']})")
+    rec = steps[step]
+    yaws = rec.get("truth_yaw_deg")
+    if yaws is None and step > 0:
+        raise SystemExit(f"{folder}: episode {episode}'s record has no true yaws (written before they were "
+                         f"recorded): only step 0, the scene as listed, replays as it stood")
+    scene = dict(scenes[episode])
+    objects = []
+    for o in scene["objects"]:
+        o = dict(o, x=rec["truth"][o["id"]][0], y=rec["truth"][o["id"]][1])
+        if yaws is not None:
+            o["yaw_deg"] = yaws[o["id"]]
+        objects.append(o)
+    scene["objects"] = objects
+    scene.pop("goal", None)
+    return parse_scene(scene, f"{folder}/episodes.jsonl: {episode} step {step}"), parse_action(rec["action"])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("scene", help="a scene file (JSON, scene-format.md)")
-    ap.add_argument("--action", required=True, help='e.g. "push(o2,left,25)"')
+    ap.add_argument("scene", nargs="?", help="a scene file (JSON, scene-format.md)")
+    ap.add_argument("--action", help='e.g. "push(o2,left,25)"')
+    ap.add_argument("--step", nargs=3, metavar=("FOLDER", "EPISODE", "STEP"),
+                    help="instead of a scene and an action: a step of a relaff eval run, as it stood")
     ap.add_argument("--max-time", type=float, default=8.0, help="simulated seconds at most (default 8)")
     args = ap.parse_args(argv)
 
@@ -32,7 +72,15 @@ def main(argv=None) -> int:
     from relaff_drake.frames import world_to_table_point
     from relaff_drake.scene import load_scene
 
-    scene, action = load_scene(args.scene), parse_action(args.action)
+    if args.step:
+        if args.scene or args.action:
+            ap.error("give either SCENE and --action or --step")
+        scene, action = recorded_step(Path(args.step[0]), args.step[1], int(args.step[2]))
+        print(f"{args.step[1]} step {args.step[2]}: {action}\n")
+    elif args.scene and args.action:
+        scene, action = load_scene(args.scene), parse_action(args.action)
+    else:
+        ap.error("give SCENE and --action, or --step")
     scenario = StationScenario(scene)
     diagram, station, _executor = run_action.build_action_diagram(scenario, None,
                                                                   run_action.motor_skills(scenario.seed))

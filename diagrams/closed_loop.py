@@ -458,10 +458,13 @@ def run_loop(scene: Scene, goal, options: LoopOptions = LoopOptions(), *, meshca
 
 def _step_dict(step, snapshots) -> dict:
     """A step as JSON, with the true poses at the snapshot it was decided on (one decision per
-    snapshot: step i was decided on snapshot i)."""
+    snapshot: step i was decided on snapshot i): centres under "truth", yaws under "truth_yaw_deg"
+    (so that a step can be replayed as it stood: benchmarks/approach_contacts.py --record)."""
     d = step.to_dict()
     if step.index < len(snapshots):
-        d["truth"] = {k: [round(v[0], 2), round(v[1], 2)] for k, v in snapshots[step.index]["truth"].items()}
+        truth = snapshots[step.index]["truth"]
+        d["truth"] = {k: [round(v[0], 2), round(v[1], 2)] for k, v in truth.items()}
+        d["truth_yaw_deg"] = {k: round(v[2], 1) for k, v in truth.items()}
     return d
 
 
