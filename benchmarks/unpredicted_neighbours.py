@@ -20,6 +20,12 @@ the action relative to the acted-on object's (along the stroke, across it) and t
   object that also moved (> 1.5 cm) in that step: pushed on by it (a chain of contacts);
 - beside, other: none of these.
 
+With --predicted, a second table sets the learned program's predicted travel of the boxes in the
+path (transition.dc and the learned clauses, sampled from the true centres before the action)
+beside the true travel, and counts how many true travels fell outside the prediction's 10-90%
+range, and of those how many had the struck or the striking box turned more than 20 degrees from
+square (the program's footprints assume square; records since session 11 keep the true yaws).
+
 The same event seen in several folders (the same scene, state and action: a re-run at other code
 or seed) counts once. Each row gives the count, how many were in failed episodes, and the median
 distance moved (cm, truth).
@@ -31,10 +37,14 @@ import argparse
 import json
 import math
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 
-from relaff_drake.actions import parse_action
+import numpy as np
+
+from relaff_drake.actions import Action, parse_action
 from relaff_drake.catalogue import CATALOGUE
+from relaff_drake.scene import Scene, load_scene_list
 from relaff_drake.estimator import unpredicted_object  # the estimator's notes, read back
 
 from eval_failures import MOVED_CM  # benchmarks/eval_failures.py: what counts as moved
@@ -72,14 +82,28 @@ def where(action, main, other, f_main, f_other, movers) -> str:
     return "beside, other"
 
 
+@dataclass(frozen=True)
+class Event:
+    scene: Scene
+    action: Action
+    neighbour: str
+    kind: str  # one of KINDS
+    moved_cm: float
+    failed: bool  # the episode failed
+    before: dict  # true centres {id: [x, y]} before the action, cm
+    after: dict
+    yaw_deg: dict | None  # true yaws before the action (records since session 11), else None
+
+
 def events(folders: list[Path]):
-    """(action kind, class, moved cm, episode failed) of every unpredicted neighbour move, once each."""
+    """Every unpredicted neighbour move of the folders' records, once each (Event)."""
     seen = set()
     for folder in folders:
-        scenes = {s["name"]: s for s in json.loads((folder / "scenes.json").read_text())}
+        scenes = {s.name: s for s in load_scene_list(folder / "scenes.json")}
         for line in (folder / "episodes.jsonl").read_text().splitlines():
             e = json.loads(line)
-            shapes = {o["id"]: CATALOGUE[o["model"]].shape for o in scenes[e["name"]]["objects"]}
+            scene = scenes[e["name"]]
+            shapes = {o.id: CATALOGUE[o.model].shape for o in scene.objects}
             for step, after in zip(e["steps"], e["steps"][1:]):
                 if not step.get("action"):
                     continue
@@ -98,27 +122,93 @@ def events(folders: list[Path]):
                               if p not in (oid, action.obj) and moved[p] > MOVED_CM]
                     kind = where(action, before[action.obj], before[oid], FOOTPRINT[shapes[action.obj]],
                                  FOOTPRINT[shapes[oid]], movers)
-                    yield action.kind, kind, moved[oid], not e["success"]
+                    yield Event(scene, action, oid, kind, moved[oid], not e["success"], before, now,
+                                step.get("truth_yaw_deg"))
+
+
+def _turn_deg(yaw_deg: float) -> float:
+    """How far a box is turned from the square placement the program assumes (0 or 180), degrees."""
+    return abs((yaw_deg + 90.0) % 180.0 - 90.0)
+
+
+class Predictor:
+    """The learned program's prediction of a neighbour's travel along the stroke, from the true
+    centres before the action (N particles, one domain per scene)."""
+
+    def __init__(self, model: str | None, n: int = 2000, seed: int = 0):
+        self.model, self.n, self.rng, self._domains = model, n, np.random.default_rng(seed), {}
+
+    def travel(self, ev: Event) -> np.ndarray:
+        from planning.domain import build_domain
+        from planning.goals import load_goal
+        from relaff_drake.dc.parser import parse_single
+
+        if ev.scene.name not in self._domains:
+            self._domains[ev.scene.name] = build_domain(ev.scene, load_goal(ev.scene.goal), self.model,
+                                                        reachable=lambda *a: np.ones(np.shape(a[-1]), bool))
+        engine = self._domains[ev.scene.name].engine
+
+        def row(axis, oid):
+            return engine.state_index[("c", parse_single(f"{axis}({oid})"))]
+
+        ps = engine.prior(self.n, self.rng)
+        for oid, (x, y) in ev.before.items():
+            ps.value[row("coordX", oid)], ps.value[row("coordY", oid)] = x, y
+        nxt = engine.step(ps, str(ev.action), self.rng)
+        ux, uy = ev.action.direction
+        x0, y0 = ev.before[ev.neighbour]
+        return (nxt.value[row("coordX", ev.neighbour)] - x0) * ux + (nxt.value[row("coordY", ev.neighbour)] - y0) * uy
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("folders", nargs="+", type=Path, help="relaff eval result folders")
+    ap.add_argument("--predicted", action="store_true",
+                    help="also the learned program's predicted travel of the boxes in the path against the true one")
+    ap.add_argument("--model", default=None, help="the affordance program for --predicted (default: the learned one)")
     args = ap.parse_args(argv)
+    found = list(events(args.folders))
     rows = defaultdict(list)
-    for action_kind, kind, moved, failed in events(args.folders):
-        rows[action_kind, kind].append((moved, failed))
-    total = sum(len(v) for v in rows.values())
-    print(f"{total} unpredicted neighbour moves (> {MOVED_CM} cm), each once, in {len(args.folders)} folder(s)\n")
+    for ev in found:
+        rows[ev.action.kind, ev.kind].append(ev)
+    print(f"{len(found)} unpredicted neighbour moves (> {MOVED_CM} cm), each once, in {len(args.folders)} folder(s)\n")
     print("| action | where the neighbour stood | moves | in failed episodes | median moved (cm) |")
     print("|---|---|---|---|---|")
     for action_kind in ("tap", "push"):
         for kind in KINDS:
             v = rows.get((action_kind, kind), [])
             if v:
-                moved = sorted(m for m, _ in v)
-                median = moved[len(moved) // 2] if len(moved) % 2 else (moved[len(moved) // 2 - 1] + moved[len(moved) // 2]) / 2
-                print(f"| {action_kind} | {kind} | {len(v)} | {sum(f for _, f in v)} | {median:.1f} |")
+                print(f"| {action_kind} | {kind} | {len(v)} | {sum(ev.failed for ev in v)} "
+                      f"| {np.median([ev.moved_cm for ev in v]):.1f} |")
+    if not args.predicted:
+        return 0
+    predictor = Predictor(args.model)
+    print("\nThe boxes in the path: travel along the stroke (cm), the program's prediction from the true "
+          "centres before against the truth; beyond: the truth outside the prediction's 10-90% range.\n")
+    print("| action | where | moves | predicted (mean) | true (mean) | predicted - true (mean) "
+          "| true short of p10 | true past p90 | of them with a box turned > 20 deg |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for action_kind in ("tap", "push"):
+        for kind in KINDS[1:3]:
+            v = rows.get((action_kind, kind), [])
+            if not v:
+                continue
+            pred, true, short, past, turned = [], [], 0, 0, 0
+            for ev in v:
+                t = predictor.travel(ev)
+                ux, uy = ev.action.direction
+                d = [ev.after[ev.neighbour][i] - ev.before[ev.neighbour][i] for i in (0, 1)]
+                tt = d[0] * ux + d[1] * uy
+                pred.append(float(np.mean(t)))
+                true.append(tt)
+                lo, hi = np.percentile(t, [10, 90])
+                out = tt < lo or tt > hi
+                short, past = short + (tt < lo), past + (tt > hi)
+                if out and ev.yaw_deg is not None:
+                    turned += max(_turn_deg(ev.yaw_deg[o]) for o in (ev.action.obj, ev.neighbour)) > 20
+            yaws = "-" if all(ev.yaw_deg is None for ev in v) else str(turned)
+            print(f"| {action_kind} | {kind} | {len(v)} | {np.mean(pred):.1f} | {np.mean(true):.1f} "
+                  f"| {np.mean(np.array(pred) - np.array(true)):+.1f} | {short} | {past} | {yaws} |")
     return 0
 
 
