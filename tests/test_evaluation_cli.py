@@ -79,6 +79,12 @@ def test_eval_with_a_users_loop_then_report(scene_list, tmp_path, capsys):
     assert cmd.startswith("relaff eval --scenes ") and "--faults missed-detection=0.1" in cmd
     assert results["run"]["machine"]["cores"] >= 1
     assert (run / "figure13.png").stat().st_size > 10000 and "# Table 8" in (run / "table8.md").read_text()
+    # Resuming with another loop would mix two loops' episodes in one run.
+    assert main(["eval", "--scenes", str(scene_list), "--episode-fn", "evaluation_loops:paced_loop",
+                 "--workers", "1", "--seed", "3", "--faults", "missed-detection=0.1", "--no-progress",
+                 "--resume", "--out", str(run)]) == 2
+    assert ("settings differ from the run there: episode_fn: 'evaluation_loops:seeded_loop' there, "
+            "'evaluation_loops:paced_loop' now") in capsys.readouterr().err
     # A physics run is no perfect world.
     assert main(["eval", "--scenes", str(scene_list), "--episode-fn", "evaluation_loops:seeded_loop",
                  "--perfect-world", str(run), "--out", str(tmp_path / "x")]) == 2

@@ -83,7 +83,7 @@ def run(args) -> int:
     faults = parse_faults(args.faults)
     config = RunConfig(seed=args.seed, max_actions=args.max_actions, world=args.world,
                        perception=args.perception, faults=faults, timeout_s=args.timeout, planner=args.planner,
-                       model=str(Path(args.model).resolve()) if args.model else None)
+                       model=str(Path(args.model).resolve()) if args.model else None, episode_fn=args.episode_fn)
     if args.model and not Path(args.model).is_file():
         raise UserError(f"--model {args.model}: no such file")
     scenes = load_scene_list(args.scenes)

@@ -70,6 +70,7 @@ class RunConfig:
     timeout_s: float | None = None
     model: str | None = None  # the affordance program; None: the loop's default
     planner: str = PLANNERS[0]  # the loop's planner: "flat" (Algorithm 1) or "search"
+    episode_fn: str | None = None  # --episode-fn MODULE:FUNCTION; None: the world's own loop
 
     def __post_init__(self):
         if self.world not in WORLDS:
