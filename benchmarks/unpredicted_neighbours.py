@@ -20,11 +20,13 @@ the action relative to the acted-on object's (along the stroke, across it) and t
   object that also moved (> 1.5 cm) in that step: pushed on by it (a chain of contacts);
 - beside, other: none of these.
 
-With --predicted, a second table sets the learned program's predicted travel of the boxes in the
-path (transition.dc and the learned clauses, sampled from the true centres before the action)
-beside the true travel, and counts how many true travels fell outside the prediction's 10-90%
-range, and of those how many had the struck or the striking box turned more than 20 degrees from
-square (the program's footprints assume square; records since session 11 keep the true yaws).
+With --predicted, a second table checks the learned program on every box in the path of every
+stroke that was made (not only those noted as unpredicted, which would pick the misses): its
+predicted travel along the stroke (transition.dc and the learned clauses, sampled from the true
+centres before the action) beside the true travel, and how often the truth fell outside the
+prediction's 10-90% range (20% if the program were calibrated). Rows split the boxes by whether
+the struck or the striking box was turned more than 20 degrees from square, which the program's
+footprints assume ("unknown": records written before the true yaws were, in session 11).
 
 The same event seen in several folders (the same scene, state and action: a re-run at other code
 or seed) counts once. Each row gives the count, how many were in failed episodes, and the median
@@ -131,6 +133,43 @@ def _turn_deg(yaw_deg: float) -> float:
     return abs((yaw_deg + 90.0) % 180.0 - 90.0)
 
 
+# The stroke's notes that say it was not made as planned (planning/motor_skills.py, the executor).
+NOT_MADE = ("was not executed", "stopped the approach", "stroke cut short")
+# Boxes further ahead than this along the stroke are out of the longest stroke's reach (25 cm).
+AHEAD_CM = 35.0
+
+
+def boxes_in_path(folders: list[Path]):
+    """Every box in the path (KINDS 1-2) of every stroke that was made, once each (Event)."""
+    seen = set()
+    for folder in folders:
+        scenes = {s.name: s for s in load_scene_list(folder / "scenes.json")}
+        for line in (folder / "episodes.jsonl").read_text().splitlines():
+            e = json.loads(line)
+            scene = scenes[e["name"]]
+            shapes = {o.id: CATALOGUE[o.model].shape for o in scene.objects}
+            for step, after in zip(e["steps"], e["steps"][1:]):
+                if not step.get("action") or any(m in n for n in after["belief"]["notes"] for m in NOT_MADE):
+                    continue
+                action = parse_action(step["action"])
+                before, now = step["truth"], after["truth"]
+                ux, uy = action.direction
+                for oid in before:
+                    if oid == action.obj:
+                        continue
+                    kind = where(action, before[action.obj], before[oid], FOOTPRINT[shapes[action.obj]],
+                                 FOOTPRINT[shapes[oid]], [])
+                    ahead = (before[oid][0] - before[action.obj][0]) * ux + (before[oid][1] - before[action.obj][1]) * uy
+                    if kind not in KINDS[1:3] or ahead > AHEAD_CM:
+                        continue
+                    key = (e["name"], step["action"], oid, tuple((o, tuple(c)) for o, c in sorted(before.items())))
+                    if key in seen:
+                        continue
+                    seen.add(key)
+                    yield Event(scene, action, oid, kind, 0.0, not e["success"], before, now,
+                                step.get("truth_yaw_deg"))
+
+
 class Predictor:
     """The learned program's prediction of a neighbour's travel along the stroke, from the true
     centres before the action (N particles, one domain per scene)."""
@@ -164,7 +203,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("folders", nargs="+", type=Path, help="relaff eval result folders")
     ap.add_argument("--predicted", action="store_true",
-                    help="also the learned program's predicted travel of the boxes in the path against the true one")
+                    help="also the program's predicted travel of every box in the path against the true one")
     ap.add_argument("--model", default=None, help="the affordance program for --predicted (default: the learned one)")
     args = ap.parse_args(argv)
     found = list(events(args.folders))
@@ -183,32 +222,27 @@ def main(argv=None) -> int:
     if not args.predicted:
         return 0
     predictor = Predictor(args.model)
-    print("\nThe boxes in the path: travel along the stroke (cm), the program's prediction from the true "
-          "centres before against the truth; beyond: the truth outside the prediction's 10-90% range.\n")
-    print("| action | where | moves | predicted (mean) | true (mean) | predicted - true (mean) "
-          "| true short of p10 | true past p90 | of them with a box turned > 20 deg |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for action_kind in ("tap", "push"):
-        for kind in KINDS[1:3]:
-            v = rows.get((action_kind, kind), [])
-            if not v:
-                continue
-            pred, true, short, past, turned = [], [], 0, 0, 0
-            for ev in v:
-                t = predictor.travel(ev)
-                ux, uy = ev.action.direction
-                d = [ev.after[ev.neighbour][i] - ev.before[ev.neighbour][i] for i in (0, 1)]
-                tt = d[0] * ux + d[1] * uy
-                pred.append(float(np.mean(t)))
-                true.append(tt)
-                lo, hi = np.percentile(t, [10, 90])
-                out = tt < lo or tt > hi
-                short, past = short + (tt < lo), past + (tt > hi)
-                if out and ev.yaw_deg is not None:
-                    turned += max(_turn_deg(ev.yaw_deg[o]) for o in (ev.action.obj, ev.neighbour)) > 20
-            yaws = "-" if all(ev.yaw_deg is None for ev in v) else str(turned)
-            print(f"| {action_kind} | {kind} | {len(v)} | {np.mean(pred):.1f} | {np.mean(true):.1f} "
-                  f"| {np.mean(np.array(pred) - np.array(true)):+.1f} | {short} | {past} | {yaws} |")
+    table = defaultdict(list)
+    for ev in boxes_in_path(args.folders):
+        t = predictor.travel(ev)
+        ux, uy = ev.action.direction
+        true = (ev.after[ev.neighbour][0] - ev.before[ev.neighbour][0]) * ux + \
+            (ev.after[ev.neighbour][1] - ev.before[ev.neighbour][1]) * uy
+        lo, hi = np.percentile(t, [10, 90])
+        turned = ("unknown" if ev.yaw_deg is None else
+                  "turned" if max(_turn_deg(ev.yaw_deg[o]) for o in (ev.action.obj, ev.neighbour)) > 20 else "square")
+        table[ev.action.kind, ev.kind, turned].append((float(np.mean(t)), true, not lo <= true <= hi))
+    print("\nEvery box in the path of a stroke that was made: travel along the stroke (cm), the program's "
+          "prediction from the true centres before against the truth.\n")
+    print("| action | where | boxes | predicted (mean) | true (mean) | predicted - true (mean) "
+          "| more than 3 cm off | outside the 10-90% range |")
+    print("|---|---|---|---|---|---|---|---|")
+    for (action_kind, kind, turned), v in sorted(table.items()):
+        pred, true = np.array([r[0] for r in v]), np.array([r[1] for r in v])
+        outside = sum(r[2] for r in v)
+        print(f"| {action_kind} | {kind}, {turned} | {len(v)} | {pred.mean():.1f} | {true.mean():.1f} "
+              f"| {np.mean(pred - true):+.1f} | {int(np.sum(np.abs(pred - true) > 3))} "
+              f"| {outside} ({100 * outside / len(v):.0f}%) |")
     return 0
 
 
