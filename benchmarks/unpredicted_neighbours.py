@@ -172,7 +172,7 @@ def boxes_in_path(folders: list[Path]):
 
 class Predictor:
     """The learned program's prediction of a neighbour's travel along the stroke, from the true
-    centres before the action (N particles, one domain per scene)."""
+    centres before the action (N particles)."""
 
     def __init__(self, model: str | None, n: int = 2000, seed: int = 0):
         self.model, self.n, self.rng, self._domains = model, n, np.random.default_rng(seed), {}
@@ -182,10 +182,12 @@ class Predictor:
         from planning.goals import load_goal
         from relaff_drake.dc.parser import parse_single
 
-        if ev.scene.name not in self._domains:
-            self._domains[ev.scene.name] = build_domain(ev.scene, load_goal(ev.scene.goal), self.model,
-                                                        reachable=lambda *a: np.ones(np.shape(a[-1]), bool))
-        engine = self._domains[ev.scene.name].engine
+        # one domain per goal and objects (lists reuse scene names for other scenes)
+        key = (ev.scene.goal, tuple((o.id, o.model) for o in ev.scene.objects))
+        if key not in self._domains:
+            self._domains[key] = build_domain(ev.scene, load_goal(ev.scene.goal), self.model,
+                                              reachable=lambda *a: np.ones(np.shape(a[-1]), bool))
+        engine = self._domains[key].engine
 
         def row(axis, oid):
             return engine.state_index[("c", parse_single(f"{axis}({oid})"))]
