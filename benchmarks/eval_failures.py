@@ -10,6 +10,8 @@ For each folder (its episodes.jsonl; notes as the AffordanceStateEstimator write
 - the effects the model did not predict (the estimator's "did not predict" notes), of the object
   acted on and of the others, and of the others how many moved (> 1.5 cm in truth) while the model
   says a non-interacting object stays put;
+- where the records keep the true yaws (since session 11), how many failed and successful episodes
+  had a box turned more than TURNED_DEG from square at some decision;
 - with two folders or more, how many episodes of each took the same actions as in the first folder
   and ended the same way (success or not): a re-run of the same command at other code;
 - with --beliefs, how the estimator's beliefs sat: the median effective sample after an action by
@@ -56,6 +58,16 @@ def unpredicted(before: dict, after: dict, main: str) -> tuple[bool, list[bool]]
     return on_main, others
 
 
+# A box turned further than this from square (yaw 0 or 180) at a decision: the program's footprints
+# (transition.dc's footprint/3, at yaw 0) no longer describe it.
+TURNED_DEG = 20.0
+
+
+def turn_from_square_deg(yaw_deg: float) -> float:
+    """How far a box is turned from the square placement the program assumes, degrees (0-90)."""
+    return abs((yaw_deg + 90.0) % 180.0 - 90.0)
+
+
 def analyse(folder: Path) -> Counter:
     c: Counter = Counter()
     for line in (folder / "episodes.jsonl").read_text().splitlines():
@@ -66,6 +78,11 @@ def analyse(folder: Path) -> Counter:
             c[f"failed: {e.get('stop_reason')}"] += 1
         steps = e.get("steps") or []
         stopped_episode = False
+        if any("truth_yaw_deg" in st for st in steps):
+            c["episodes with true yaws"] += 1
+            turned = any(turn_from_square_deg(y) > TURNED_DEG for st in steps for y in st.get("truth_yaw_deg", {}).values())
+            if turned:
+                c["failed episodes with a box turned" if not e["success"] else "successful episodes with a box turned"] += 1
         for before, after in zip(steps, steps[1:]):
             action = before.get("action")
             if not action:
@@ -116,7 +133,8 @@ ROWS = ["episodes", "success", "failed: budget", "failed: goal", "failed: no app
         "failed: objects not seen", "actions", "not executed", "stopped on the approach", "cut short by reach",
         "failed episodes with an approach stop", "successful episodes with an approach stop",
         "unpredicted: the object acted on", "unpredicted: another object that moved",
-        "unpredicted: another object, still"]
+        "unpredicted: another object, still", "failed episodes with a box turned",
+        "successful episodes with a box turned"]
 
 
 def main(argv=None) -> int:
@@ -138,7 +156,9 @@ def main(argv=None) -> int:
     print("|---|" + "---|" * len(args.folders))
     for row in ROWS:
         if any(c[row] for c in counts) or row in ("episodes", "success"):
-            print(f"| {row} | " + " | ".join(str(c[row]) for c in counts) + " |")
+            turned_row = row.endswith("with a box turned")  # "-": records without the true yaws
+            print(f"| {row} | " + " | ".join(str(c[row]) if c["episodes with true yaws"] or not turned_row else "-"
+                                            for c in counts) + " |")
     if len(args.folders) > 1:
         runs = [{e["name"]: e for e in map(json.loads, (f / "episodes.jsonl").read_text().splitlines())}
                 for f in args.folders]

@@ -49,7 +49,7 @@ from relaff_drake.catalogue import CATALOGUE
 from relaff_drake.scene import Scene, load_scene_list
 from relaff_drake.estimator import unpredicted_object  # the estimator's notes, read back
 
-from eval_failures import MOVED_CM  # benchmarks/eval_failures.py: what counts as moved
+from eval_failures import MOVED_CM, TURNED_DEG, turn_from_square_deg  # benchmarks/eval_failures.py
 
 FOOTPRINT = {"sprism": (4.0, 8.5), "bprism": (4.0, 15.25), "lbar": (27.0, 6.0)}  # transition.dc
 TAP_PADDLE_ACROSS_CM = (-11.0, 4.0)  # table y from the object's centre, both arms
@@ -126,11 +126,6 @@ def events(folders: list[Path]):
                                  FOOTPRINT[shapes[oid]], movers)
                     yield Event(scene, action, oid, kind, moved[oid], not e["success"], before, now,
                                 step.get("truth_yaw_deg"))
-
-
-def _turn_deg(yaw_deg: float) -> float:
-    """How far a box is turned from the square placement the program assumes (0 or 180), degrees."""
-    return abs((yaw_deg + 90.0) % 180.0 - 90.0)
 
 
 # The stroke's notes that say it was not made as planned (planning/motor_skills.py, the executor).
@@ -232,7 +227,8 @@ def main(argv=None) -> int:
             (ev.after[ev.neighbour][1] - ev.before[ev.neighbour][1]) * uy
         lo, hi = np.percentile(t, [10, 90])
         turned = ("unknown" if ev.yaw_deg is None else
-                  "turned" if max(_turn_deg(ev.yaw_deg[o]) for o in (ev.action.obj, ev.neighbour)) > 20 else "square")
+                  "turned" if max(turn_from_square_deg(ev.yaw_deg[o]) for o in (ev.action.obj, ev.neighbour)) > TURNED_DEG
+                  else "square")
         table[ev.action.kind, ev.kind, turned].append((float(np.mean(t)), true, not lo <= true <= hi))
     print("\nEvery box in the path of a stroke that was made: travel along the stroke (cm), the program's "
           "prediction from the true centres before against the truth.\n")
