@@ -304,7 +304,7 @@ LEANED_BACK = "the paddle leaned past the object's face at the pre-action pose: 
 # A tap's paddle, level and 14 cm long, runs from 11 cm on the robot's side of the object's centre
 # to 3.5 cm on the far side and turns by up to 10 degrees about the vertical: at the pre-action
 # pose, or coming down onto it from behind or straight, it can reach over a neighbour beside the
-# hand and come down on its top edge (4 of the 5 stopped tap approaches of the physics evaluations
+# hand and come down on its top edge (5 of the 6 stopped tap approaches of the physics evaluations
 # at 98aa6b6 that replay from their records; benchmarks/approach_contacts.py, docs/benchmarks.md).
 # Then the pre-action pose and a straight descent are solved again with every paddle corner behind
 # the face of each such neighbour that the contact point lies furthest outside of (keep_out_plane),
