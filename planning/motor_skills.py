@@ -306,9 +306,9 @@ LEANED_BACK = "the paddle leaned past the object's face at the pre-action pose: 
 # pose, or coming down onto it from behind or straight, it can reach over a neighbour beside the
 # hand and come down on its top edge (5 of the 6 stopped tap approaches of the physics evaluations
 # at 98aa6b6 that replay from their records; benchmarks/approach_contacts.py, docs/benchmarks.md).
-# Then the pre-action pose and a straight descent are solved again with every paddle corner behind
-# the face of each such neighbour that the contact point lies furthest outside of (keep_out_plane),
-# where the arm can; elsewhere nothing changes.
+# Then (for a push as for a tap) the pre-action pose and a straight descent are solved again with
+# every paddle corner behind the face of each such neighbour that the contact point lies furthest
+# outside of (keep_out_plane), where the arm can; elsewhere nothing changes.
 KEPT_OFF = "the paddle would have come down on a neighbour: it was turned to keep off it"
 # The plane lies this much beyond the box's margin, so that IK's solutions on it (the cost pulls the
 # paddle there) count as clear of the box within the solver's tolerance.
