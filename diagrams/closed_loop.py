@@ -459,7 +459,7 @@ def run_loop(scene: Scene, goal, options: LoopOptions = LoopOptions(), *, meshca
 def _step_dict(step, snapshots) -> dict:
     """A step as JSON, with the true poses at the snapshot it was decided on (one decision per
     snapshot: step i was decided on snapshot i): centres under "truth", yaws under "truth_yaw_deg"
-    (so that a step can be replayed as it stood: benchmarks/approach_contacts.py --record)."""
+    (so that a step can be replayed as it stood: benchmarks/approach_contacts.py --step)."""
     d = step.to_dict()
     if step.index < len(snapshots):
         truth = snapshots[step.index]["truth"]

@@ -274,9 +274,9 @@ def test_keep_out_plane_is_the_face_the_point_lies_furthest_outside_of():
 
 def test_a_tap_paddle_that_would_come_down_on_a_neighbour_is_turned_to_keep_off_it(skills):
     # The physics evaluations' g3_n2_c09 (the idealised list, both seeds): tapping o1 towards the
-    # right with the left arm, the level paddle's far end reached over the near corner of the big
-    # prism o2 beside the hand, straight down as from behind, and the force trigger stopped the
-    # approach on o2's top edge. The paddle is now kept behind o2's near face and the tap is made.
+    # robot's right with the left arm, the level paddle's far end reached over the near corner of
+    # the big prism o2 beside the hand, straight down as from behind, and the force trigger stopped
+    # the approach on o2's top edge. The paddle is now kept behind o2's near face and the tap is made.
     from diagrams.run_action import simulate_action
     from relaff_drake.scene import parse_scene
 
