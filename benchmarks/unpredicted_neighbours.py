@@ -6,7 +6,7 @@ Offline, from the folders' episode records (episodes.jsonl, scenes.json): every 
 the one acted on that the estimator noted as moved where the model did not predict it (the notes of
 the step after the action, as benchmarks/eval_failures.py reads them), placed by its true centre before
 the action relative to the acted-on object's (along the stroke, across it) and the two footprints
-(yaw 0, transition.dc's footprint/2):
+(yaw 0, transition.dc's footprint/3):
 
 - behind: not ahead along the stroke;
 - in the path, face on: ahead, and one centre lies across the other's face (transition.dc's
@@ -46,8 +46,8 @@ import numpy as np
 
 from relaff_drake.actions import Action, parse_action
 from relaff_drake.catalogue import CATALOGUE
-from relaff_drake.scene import Scene, load_scene_list
 from relaff_drake.estimator import unpredicted_object  # the estimator's notes, read back
+from relaff_drake.scene import Scene, load_scene_list
 
 from eval_failures import MOVED_CM, TURNED_DEG, turn_from_square_deg  # benchmarks/eval_failures.py
 
