@@ -58,6 +58,7 @@ def test_eval_refuses_a_malformed_scene_list_naming_the_scene(tmp_path, capsys):
      "perception_faults_only_loop does not apply friction_range (it applies: missed_detection, perception_noise_cm)"),
     (["--world", "model", "--perception", "stereo"], "--perception stereo is for --world physics"),
     (["--workers", "0"], "workers must be at least 1, got 0"),
+    (["--retry-errors"], "it goes with --resume"),
     (["--scheduler", "notanaddress"], "--scheduler notanaddress: not a Dask scheduler address"),
 ])
 def test_eval_refuses_bad_options(scene_list, tmp_path, capsys, args, message):

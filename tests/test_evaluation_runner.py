@@ -94,6 +94,35 @@ def test_interrupted_run_resumes_without_losing_or_repeating(scenes, tmp_path):
     assert outcome(recs) == outcome(fresh)
 
 
+def test_retry_errors_runs_the_failed_episodes_again_and_keeps_their_old_records(scenes, tmp_path):
+    from relaff_drake.evaluation.runner import RETRIED_FILE
+
+    first = run_episodes(scenes, loops.flaky_loop, tmp_path, workers=1, progress=False)
+    failed = sorted(r["scene_index"] for r in first if r["status"] == "error")
+    assert failed and len(failed) < len(scenes)
+    with pytest.raises(UserError, match="goes with --resume"):
+        run_episodes(scenes, loops.seeded_loop, tmp_path / "x", workers=1, progress=False, retry_errors=True)
+    calls = []
+
+    def fixed(scene, goal, options):  # the user's loop with its bug fixed
+        calls.append(options.scene_index)
+        return loops.seeded_loop(scene, goal, options)
+
+    recs = run_episodes(scenes, fixed, tmp_path, workers=1, progress=False, resume=True, retry_errors=True)
+    assert calls == failed  # only the failed ones ran again
+    assert all(r["status"] == "ok" for r in recs) and len(recs) == len(scenes)
+    on_disk = read_records(tmp_path / "episodes.jsonl")
+    assert sorted(r["scene_index"] for r in on_disk) == list(range(len(scenes)))  # one record each
+    assert [r for r in on_disk if r["scene_index"] not in failed] == \
+        [r for r in first if r["scene_index"] not in failed]  # the finished ones untouched
+    retried = read_records(tmp_path / RETRIED_FILE)
+    assert sorted(r["scene_index"] for r in retried) == failed and all(r["status"] == "error" for r in retried)
+    # a plain resume afterwards finds everything finished
+    calls.clear()
+    run_episodes(scenes, fixed, tmp_path, workers=1, progress=False, resume=True, retry_errors=True)
+    assert calls == []
+
+
 def test_resume_refuses_other_settings_or_scenes(scenes, tmp_path):
     run_episodes(scenes[:2], loops.seeded_loop, tmp_path, config=RunConfig(seed=1), workers=1, progress=False)
     # the message names the setting that differs, not two whole settings dicts

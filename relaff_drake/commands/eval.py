@@ -37,6 +37,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--backend", choices=("process", "dask"), default="process",
                         help="process pool (default) or a Dask LocalCluster of --workers workers")
     parser.add_argument("--resume", action="store_true", help="go on with the run in --out, skipping finished episodes")
+    parser.add_argument("--retry-errors", action="store_true",
+                        help="with --resume: run again the episodes that raised or timed out (their records "
+                             "move to episodes.retried.jsonl)")
     parser.add_argument("--episode-fn", default=None, metavar="MODULE:FUNCTION",
                         help="evaluate another loop: FUNCTION(scene, goal, options) -> episode record")
     parser.add_argument("--perfect-world", default=None, metavar="DIR",
@@ -64,6 +67,8 @@ def _command(args) -> list[str]:
         cmd += ["--perfect-world", args.perfect_world]
     if args.resume:
         cmd.append("--resume")
+    if args.retry_errors:
+        cmd.append("--retry-errors")
     return cmd + ["--out", args.out]
 
 
@@ -102,6 +107,7 @@ def run(args) -> int:
     try:
         records = run_episodes(scenes, episode_fn, out, config=config, workers=args.workers,
                                backend=args.backend, scheduler=args.scheduler, resume=args.resume,
+                               retry_errors=args.retry_errors,
                                progress=not args.no_progress, command=_command(args))
     except KeyboardInterrupt:
         print(f"relaff eval: interrupted; finished episodes are kept in {out / EPISODES_FILE}: "

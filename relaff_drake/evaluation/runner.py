@@ -45,6 +45,10 @@ from relaff_drake.scene import Scene
 
 EpisodeFn = Callable[[Scene, int, EpisodeOptions], dict]
 EPISODES_FILE = "episodes.jsonl"
+# --retry-errors moves the records of the episodes it runs again here (kept, not lost).
+RETRIED_FILE = "episodes.retried.jsonl"
+# The statuses of episodes that did not finish (records.py): what --retry-errors runs again.
+UNFINISHED = ("error", "timeout")
 SCENES_FILE = "scenes.json"
 # A worker process that dies (a crash in native code) takes its episode with it; the episode is
 # retried alone, and recorded as a failure when it kills its worker this many times.
@@ -168,8 +172,13 @@ def _failure(scene_index: int, scene: Scene, options: EpisodeOptions, message: s
                        result=None, status=status, error=message)
 
 
-def prepare_run_dir(out_dir: Path, scenes: list[Scene], config: RunConfig, resume: bool) -> list[dict]:
+def prepare_run_dir(out_dir: Path, scenes: list[Scene], config: RunConfig, resume: bool,
+                    retry_errors: bool = False) -> list[dict]:
     """Create or reopen a result folder; return the episodes already finished there.
+
+    With ``retry_errors`` the episodes that raised or timed out are not finished: their records
+    move from episodes.jsonl to RETRIED_FILE (episodes.jsonl is rewritten whole, then renamed into
+    place, so an interruption leaves the one or the other) and they run again.
 
     Raises:
         UserError: the folder holds episodes and ``resume`` is False, or it holds a run with other
@@ -201,6 +210,18 @@ def prepare_run_dir(out_dir: Path, scenes: list[Scene], config: RunConfig, resum
         if record_key(rec) not in seen:
             seen.add(record_key(rec))
             unique.append(rec)
+    if retry_errors:
+        again = [r for r in unique if r.get("status") in UNFINISHED]
+        if again:
+            for rec in again:
+                append_record(out_dir / RETRIED_FILE, rec)
+            unique = [r for r in unique if r.get("status") not in UNFINISHED]
+            tmp = out_dir / (EPISODES_FILE + ".tmp")
+            with open(tmp, "wb") as f:
+                f.write("".join(json.dumps(r, separators=(",", ":")) + "\n" for r in unique).encode())
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, out_dir / EPISODES_FILE)
     return unique
 
 
@@ -379,8 +400,9 @@ def _run_dask(tasks, episode_fn, config, client, progress):
 
 def run_episodes(scenes: list[Scene], episode_fn: EpisodeFn, out_dir: str | Path, *,
                  config: RunConfig = RunConfig(), workers: int | None = None, backend: str = "process",
-                 scheduler: str | None = None, resume: bool = False, progress: bool = True,
-                 command: list[str] | None = None, hard_grace_s: float = HARD_GRACE_S) -> list[dict]:
+                 scheduler: str | None = None, resume: bool = False, retry_errors: bool = False,
+                 progress: bool = True, command: list[str] | None = None,
+                 hard_grace_s: float = HARD_GRACE_S) -> list[dict]:
     """Run ``episode_fn`` on every scene; return all records of the run sorted by scene index.
 
     Args:
@@ -394,6 +416,8 @@ def run_episodes(scenes: list[Scene], episode_fn: EpisodeFn, out_dir: str | Path
         backend: "process" (a process pool) or "dask" (a Dask LocalCluster of ``workers``).
         scheduler: a Dask scheduler address (``tcp://HOST:PORT``); implies the Dask backend.
         resume: go on with the run already in ``out_dir``, skipping its finished episodes.
+        retry_errors: with ``resume``, run again the episodes that raised or timed out there
+            (prepare_run_dir).
         progress: show a tqdm bar with ETA on stderr.
         command: the command line that started this run, kept in DIR/run.json with the machine.
         hard_grace_s: process pool only: seconds past the timeout after which a worker whose
@@ -411,12 +435,14 @@ def run_episodes(scenes: list[Scene], episode_fn: EpisodeFn, out_dir: str | Path
         raise UserError("the scene list is empty: an evaluation needs at least one scene")
     if workers is not None and workers < 1:
         raise UserError(f"workers must be at least 1, got {workers}")
+    if retry_errors and not resume:
+        raise UserError("--retry-errors runs again the failed episodes of a run: it goes with --resume")
     workers = workers or os.cpu_count() or 1
     out_dir = Path(out_dir)
     with ExitStack() as stack:
         # Connect first: an unreachable scheduler leaves the result folder untouched.
         client = stack.enter_context(_dask_client(workers, scheduler)) if scheduler or backend == "dask" else None
-        done = prepare_run_dir(out_dir, scenes, config, resume)
+        done = prepare_run_dir(out_dir, scenes, config, resume, retry_errors)
         if command:
             record_command(out_dir, command)
         done_keys = {record_key(r) for r in done}
