@@ -37,6 +37,9 @@ def main(argv=None) -> int:
     ap.add_argument("--model", default=None,
                     help="the program the search judges with, as relaff scenes --model (default: the shipped "
                          "models/affordances/default.dc; models/affordances/idealised.dc: a person's exact moves)")
+    ap.add_argument("--belief-sd", type=float, default=0.0, metavar="CM",
+                    help="judge from a belief like the robot's: every centre N(truth, CM^2) (default 0: the "
+                         "exact scene, as --solvable does; the stereo belief's sd is about 0.25)")
     ap.add_argument("--results", type=Path, nargs="*", default=[],
                     help="relaff eval folders run on this list: their successes per band")
     args = ap.parse_args(argv)
@@ -46,7 +49,8 @@ def main(argv=None) -> int:
     band = {}  # scene name -> index of the highest threshold it passes (len(thresholds): none)
     passed, total = collections.Counter(), collections.Counter()
     for t_index, threshold in enumerate(thresholds):
-        solvable = load_solvable(SimpleNamespace(seed=args.seed, max_actions=args.max_actions), args.model, threshold)
+        solvable = load_solvable(SimpleNamespace(seed=args.seed, max_actions=args.max_actions), args.model, threshold,
+                                 args.belief_sd)
         for s in scenes:
             if s.name in band:
                 continue
@@ -57,8 +61,9 @@ def main(argv=None) -> int:
         total[s.goal, len(s.objects)] += 1
         for t_index in range(len(thresholds)):
             passed[s.goal, len(s.objects), t_index] += band[s.name] <= t_index
-    print(f"{args.scenes}: plans of <= {args.max_actions} actions on {args.model or 'the shipped program'} "
-          f"({time.monotonic() - t0:.0f} s)\n")
+    start = f"a belief of sd {args.belief_sd:g} cm around each centre" if args.belief_sd else "the exact scene"
+    print(f"{args.scenes}: plans of <= {args.max_actions} actions on {args.model or 'the shipped program'}, "
+          f"from {start} ({time.monotonic() - t0:.0f} s)\n")
     heads = [f"p >= {t:g}" for t in thresholds]
     print("| goal | objects | " + " | ".join(heads) + " |")
     print("|---|---|" + "---|" * len(heads))

@@ -132,6 +132,8 @@ def test_relaff_scenes_solvable_keeps_scenes_the_robot_can_solve(tmp_path, capsy
     capsys.readouterr()
     assert main(["scenes", "--solvable", "--solvable-p", "0", "--out", str(out)]) == 2
     assert "--solvable-p must be in (0, 1], got 0.0" in capsys.readouterr().err
+    assert main(["scenes", "--solvable", "--solvable-belief-sd", "-1", "--out", str(out)]) == 2
+    assert "--solvable-belief-sd must be 0 or more (cm), got -1.0" in capsys.readouterr().err
 
 
 def test_a_particle_on_which_the_next_action_is_not_applicable_reaches_nothing_more(tmp_path, monkeypatch):
@@ -219,3 +221,23 @@ def test_relaff_scenes_solvable_with_the_idealised_program_sees_a_blocked_row():
 
     assert not solvable(scene(50.8, 51.5))
     assert solvable(scene(62.0, 62.0))
+
+
+def test_solvable_from_a_belief_drops_a_plan_at_the_edge_of_an_arms_reach():
+    # eval/idealised.json's g2_n6_c00: its only sure plan begins with push(o4,left,25), at the very
+    # edge of the left arm's action space (o4 at x 24.7). From the exact scene the idealised search
+    # passes it; from a belief of 0.25 cm around each centre (the stereo belief's spread) that push
+    # is applicable on a third of the particles, and the scene does not pass: in physics it failed
+    # on every seed (the stroke is cut short where the arm's reach ends).
+    from types import SimpleNamespace
+
+    from relaff_drake.commands.scenes import load_solvable
+    from relaff_drake.scene import parse_scene
+
+    objects = [("o1", "bprism_a", 0.0, 51.8), ("o2", "bprism_b", -10.9, 42.2), ("o3", "sprism_a", -5.9, 30.2),
+               ("o4", "sprism_a", 24.7, 22.2), ("o5", "bprism_b", -24.9, 59.8), ("o6", "sprism_a", -12.2, 56.3)]
+    scene = parse_scene({"name": "g2_n6_c00", "goal": 2,
+                         "objects": [dict(zip(("id", "model", "x", "y"), o)) for o in objects]}, "g2_n6_c00")
+    spec = SimpleNamespace(seed=0, max_actions=4)
+    assert load_solvable(spec, IDEALISED_DC, 0.8)(scene)
+    assert not load_solvable(spec, IDEALISED_DC, 0.8, belief_sd_cm=0.25)(scene)

@@ -43,13 +43,19 @@ def load_arm_reach():
 
 # --solvable: samples per candidate sequence; enough that p >= 0.8 is not one lucky draw
 SOLVABLE_SAMPLES = 16
+# load_solvable's belief (belief_sd_cm > 0): this many start particles.
+BELIEF_PARTICLES = 1000
 
 
-def load_solvable(spec, model: str | None, threshold: float):
+def load_solvable(spec, model: str | None, threshold: float, belief_sd_cm: float = 0.0):
     """The robot-solvability test of ``--solvable``: an open-loop search on the learned program, with
     the robot's action spaces, for a plan of at most ``spec.max_actions`` actions that reaches the
     goal with probability >= ``threshold`` (planning/sequence_search.py). Seeded per scene name, so
     the same list comes out every time.
+
+    With ``belief_sd_cm`` > 0 the search starts from a belief like the robot's instead of the
+    scene's exact coordinates: BELIEF_PARTICLES particles with every centre drawn N(truth, sd^2)
+    (``relaff scenes --solvable-belief-sd``, benchmarks/solvable_share.py --belief-sd).
 
     Raises:
         UserError: planning cannot be imported, or the model or the maps are missing.
@@ -69,10 +75,26 @@ def load_solvable(spec, model: str | None, threshold: float):
         goal = goals.setdefault(scene.goal, load_goal(scene.goal))
         domain = build_domain(scene, goal, model_file)
         rng = np.random.default_rng([spec.seed, zlib.crc32(scene.name.encode())])
-        found = shortest_plan(domain, depth=spec.max_actions, samples=SOLVABLE_SAMPLES, threshold=threshold, rng=rng)
+        start = None
+        if belief_sd_cm > 0:
+            start = _belief(domain, scene, belief_sd_cm, np.random.default_rng([spec.seed, zlib.crc32(scene.name.encode()), 1]))
+        found = shortest_plan(domain, start, depth=spec.max_actions, samples=SOLVABLE_SAMPLES, threshold=threshold,
+                              rng=rng)
         return found.sequence is not None
 
     return solvable
+
+
+def _belief(domain, scene, sd_cm: float, rng):
+    """BELIEF_PARTICLES particles around the scene's centres, each coordinate N(centre, sd_cm^2)."""
+    from relaff_drake.dc.parser import parse_single
+
+    ps = domain.engine.prior(BELIEF_PARTICLES, rng)
+    for o in scene.objects:
+        for axis, v in (("coordX", o.x), ("coordY", o.y)):
+            ps.value[domain.engine.state_index[("c", parse_single(f"{axis}({o.id})"))]] = \
+                v + sd_cm * rng.standard_normal(BELIEF_PARTICLES)
+    return ps
 
 
 def add_arguments(parser) -> None:
@@ -91,6 +113,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--solvable-p", type=float, default=0.8, metavar="P",
                         help="--solvable: the probability the robot's best plan must reach the goal with (default 0.8: "
                              "a scene a person would set as solvable, not one that takes luck)")
+    parser.add_argument("--solvable-belief-sd", type=float, default=0.0, metavar="CM",
+                        help="--solvable: search from a belief like the robot's, every centre N(truth, CM^2), instead "
+                             "of the exact scene (default 0; the stereo belief's sd is about 0.25): a plan that needs "
+                             "an action at the very edge of an arm's reach then does not count")
     parser.add_argument("--model", default=None,
                         help="the affordance program --solvable searches with (default: the learned "
                              "models/affordances/default.dc; models/affordances/idealised.dc: every action does exactly "
@@ -108,7 +134,9 @@ def run(args) -> int:
     if not 0.0 < args.solvable_p <= 1.0:
         raise UserError(f"--solvable-p must be in (0, 1], got {args.solvable_p}")
     reach = load_arm_reach() if args.reachable or args.solvable else None
-    solvable = load_solvable(spec, args.model, args.solvable_p) if args.solvable else None
+    if not args.solvable_belief_sd >= 0.0:
+        raise UserError(f"--solvable-belief-sd must be 0 or more (cm), got {args.solvable_belief_sd}")
+    solvable = load_solvable(spec, args.model, args.solvable_p, args.solvable_belief_sd) if args.solvable else None
     made = generate_scenes(spec, reach, solvable, progress=solvable is not None)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
