@@ -278,7 +278,8 @@ def test_single_fault_runs_are_tabled_against_their_size_beside_the_clean_run(tm
     fill_dir(tmp_path / "noise_2", [dict(r, success=False) for r in records],
              dict(search, faults=Faults(action_noise_cm=2).to_dict()))
     fill_dir(tmp_path / "noise_1", records, dict(search, faults=Faults(action_noise_cm=1).to_dict()))
-    fill_dir(tmp_path / "seen_1", records, dict(search, faults=Faults(perception_noise_cm=1).to_dict()))
+    # a run that records its loop (episode_fn, since session 11) is set beside one from before that
+    fill_dir(tmp_path / "seen_1", records, dict(search, faults=Faults(perception_noise_cm=1).to_dict(), episode_fn=None))
     # neither joins: two faults at once; a planner with no clean run to compare with
     fill_dir(tmp_path / "both", records, dict(search, faults=Faults(1, 0.3).to_dict()))
     fill_dir(tmp_path / "flat_1", records, dict(search, planner="flat", faults=Faults(action_noise_cm=1).to_dict()))

@@ -61,8 +61,9 @@ def _faults_table(rows: list[tuple[str, ResultDir]]) -> str:
 
 def _config(d: ResultDir) -> dict:
     """A run's settings with the defaults of `relaff eval` filled in (runs from before a setting
-    existed lack its key: a missing planner was Algorithm 1, a missing seed 0)."""
-    return {"seed": 0, "planner": "flat", **d.config}
+    existed lack its key: a missing planner was Algorithm 1, a missing seed 0, a missing
+    episode_fn the world's own loop)."""
+    return {"seed": 0, "planner": "flat", "episode_fn": None, **d.config}
 
 
 def _settings_key(d: ResultDir, *leave_out: str) -> tuple:
