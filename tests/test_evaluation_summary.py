@@ -241,6 +241,7 @@ def test_runs_on_several_seeds_are_pooled_by_their_settings(tmp_path):
     page = out.read_text()
     section = page.split("## The same settings on several seeds\n")[1]
     assert section.count("### ") == 1 and "### model world, truth perception, search planner" in section
+    assert "faults: none, scenes sha256 abc\n" in section  # which list (here no --scenes in the command)
     assert "| `model` | 0 | 0123abc | 29/40 = 72.5% | 23/40 = 57.5% | 22/40 = 55.0% | 74/120 = 61.7% |" in section
     assert "| `model_seed1` | 1 | 0123abc | 40/40 = 100.0% |" in section
     # 194 of 240: p = 0.808, binomial standard error sqrt(p (1 - p) / 240) = 2.5 points

@@ -258,7 +258,7 @@ def write_results_doc(dirs: list[str | Path], out: str | Path, argv: list[str] |
         parts.append("Runs whose settings and scene list agree but for `--seed`: goal success per seed "
                      "and pooled, with the pooled figure's binomial standard error in points.\n")
         for kept, left_out in groups:
-            parts.append(f"### {_label(kept[0])}\n")
+            parts.append(f"### {_label(kept[0])}, scenes {_scene_list(kept[0])}\n")
             parts.append(_seeds_table(kept))
             if left_out:
                 parts.append("\nNot pooled, their seed being in already: "
