@@ -97,9 +97,8 @@ class Event:
     yaw_deg: dict | None  # true yaws before the action (records since session 11), else None
 
 
-def events(folders: list[Path]):
-    """Every unpredicted neighbour move of the folders' records, once each (Event)."""
-    seen = set()
+def _action_steps(folders: list[Path]):
+    """(episode record, scene, shapes by id, step, next step, action) for every recorded action."""
     for folder in folders:
         scenes = {s.name: s for s in load_scene_list(folder / "scenes.json")}
         for line in (folder / "episodes.jsonl").read_text().splitlines():
@@ -107,25 +106,32 @@ def events(folders: list[Path]):
             scene = scenes[e["name"]]
             shapes = {o.id: CATALOGUE[o.model].shape for o in scene.objects}
             for step, after in zip(e["steps"], e["steps"][1:]):
-                if not step.get("action"):
-                    continue
-                action = parse_action(step["action"])
-                before, now = step["truth"], after["truth"]
-                moved = {o: math.hypot(now[o][0] - before[o][0], now[o][1] - before[o][1]) for o in before}
-                for note in after["belief"].get("notes", []):
-                    oid = unpredicted_object(note)
-                    if oid is None or oid == action.obj or moved[oid] <= MOVED_CM:
-                        continue
-                    key = (e["name"], step["action"], oid, tuple((o, tuple(c)) for o, c in sorted(before.items())))
-                    if key in seen:
-                        continue
-                    seen.add(key)
-                    movers = [(before[p], FOOTPRINT[shapes[p]]) for p in before
-                              if p not in (oid, action.obj) and moved[p] > MOVED_CM]
-                    kind = where(action, before[action.obj], before[oid], FOOTPRINT[shapes[action.obj]],
-                                 FOOTPRINT[shapes[oid]], movers)
-                    yield Event(scene, action, oid, kind, moved[oid], not e["success"], before, now,
-                                step.get("truth_yaw_deg"))
+                if step.get("action"):
+                    yield e, scene, shapes, step, after, parse_action(step["action"])
+
+
+def _event_key(e: dict, step: dict, oid: str) -> tuple:
+    """The same scene, state, action and neighbour: one event, whichever run it recurs in."""
+    return e["name"], step["action"], oid, tuple((o, tuple(c)) for o, c in sorted(step["truth"].items()))
+
+
+def events(folders: list[Path]):
+    """Every unpredicted neighbour move of the folders' records, once each (Event)."""
+    seen = set()
+    for e, scene, shapes, step, after, action in _action_steps(folders):
+        before, now = step["truth"], after["truth"]
+        moved = {o: math.hypot(now[o][0] - before[o][0], now[o][1] - before[o][1]) for o in before}
+        for note in after["belief"].get("notes", []):
+            oid = unpredicted_object(note)
+            if oid is None or oid == action.obj or moved[oid] <= MOVED_CM or _event_key(e, step, oid) in seen:
+                continue
+            seen.add(_event_key(e, step, oid))
+            movers = [(before[p], FOOTPRINT[shapes[p]]) for p in before
+                      if p not in (oid, action.obj) and moved[p] > MOVED_CM]
+            kind = where(action, before[action.obj], before[oid], FOOTPRINT[shapes[action.obj]],
+                         FOOTPRINT[shapes[oid]], movers)
+            yield Event(scene, action, oid, kind, moved[oid], not e["success"], before, now,
+                        step.get("truth_yaw_deg"))
 
 
 # The stroke's notes that say it was not made as planned (planning/motor_skills.py, the executor).
@@ -137,32 +143,21 @@ AHEAD_CM = 35.0
 def boxes_in_path(folders: list[Path]):
     """Every box in the path (KINDS 1-2) of every stroke that was made, once each (Event)."""
     seen = set()
-    for folder in folders:
-        scenes = {s.name: s for s in load_scene_list(folder / "scenes.json")}
-        for line in (folder / "episodes.jsonl").read_text().splitlines():
-            e = json.loads(line)
-            scene = scenes[e["name"]]
-            shapes = {o.id: CATALOGUE[o.model].shape for o in scene.objects}
-            for step, after in zip(e["steps"], e["steps"][1:]):
-                if not step.get("action") or any(m in n for n in after["belief"]["notes"] for m in NOT_MADE):
-                    continue
-                action = parse_action(step["action"])
-                before, now = step["truth"], after["truth"]
-                ux, uy = action.direction
-                for oid in before:
-                    if oid == action.obj:
-                        continue
-                    kind = where(action, before[action.obj], before[oid], FOOTPRINT[shapes[action.obj]],
-                                 FOOTPRINT[shapes[oid]], [])
-                    ahead = (before[oid][0] - before[action.obj][0]) * ux + (before[oid][1] - before[action.obj][1]) * uy
-                    if kind not in KINDS[1:3] or ahead > AHEAD_CM:
-                        continue
-                    key = (e["name"], step["action"], oid, tuple((o, tuple(c)) for o, c in sorted(before.items())))
-                    if key in seen:
-                        continue
-                    seen.add(key)
-                    yield Event(scene, action, oid, kind, 0.0, not e["success"], before, now,
-                                step.get("truth_yaw_deg"))
+    for e, scene, shapes, step, after, action in _action_steps(folders):
+        if any(m in n for n in after["belief"]["notes"] for m in NOT_MADE):
+            continue
+        before, now = step["truth"], after["truth"]
+        ux, uy = action.direction
+        for oid in before:
+            if oid == action.obj or _event_key(e, step, oid) in seen:
+                continue
+            kind = where(action, before[action.obj], before[oid], FOOTPRINT[shapes[action.obj]],
+                         FOOTPRINT[shapes[oid]], [])
+            ahead = (before[oid][0] - before[action.obj][0]) * ux + (before[oid][1] - before[action.obj][1]) * uy
+            if kind not in KINDS[1:3] or ahead > AHEAD_CM:
+                continue
+            seen.add(_event_key(e, step, oid))
+            yield Event(scene, action, oid, kind, 0.0, not e["success"], before, now, step.get("truth_yaw_deg"))
 
 
 class Predictor:
