@@ -80,9 +80,9 @@ def analyse(folder: Path) -> Counter:
         stopped_episode = False
         if any("truth_yaw_deg" in st for st in steps):
             c["episodes with true yaws"] += 1
-            turned = any(turn_from_square_deg(y) > TURNED_DEG for st in steps for y in st.get("truth_yaw_deg", {}).values())
-            if turned:
-                c["failed episodes with a box turned" if not e["success"] else "successful episodes with a box turned"] += 1
+            yaws = [y for st in steps for y in st.get("truth_yaw_deg", {}).values()]
+            if any(turn_from_square_deg(y) > TURNED_DEG for y in yaws):
+                c["successful episodes with a box turned" if e["success"] else "failed episodes with a box turned"] += 1
         for before, after in zip(steps, steps[1:]):
             action = before.get("action")
             if not action:

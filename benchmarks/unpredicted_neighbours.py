@@ -221,9 +221,11 @@ def main(argv=None) -> int:
         true = (ev.after[ev.neighbour][0] - ev.before[ev.neighbour][0]) * ux + \
             (ev.after[ev.neighbour][1] - ev.before[ev.neighbour][1]) * uy
         lo, hi = np.percentile(t, [10, 90])
-        turned = ("unknown" if ev.yaw_deg is None else
-                  "turned" if max(turn_from_square_deg(ev.yaw_deg[o]) for o in (ev.action.obj, ev.neighbour)) > TURNED_DEG
-                  else "square")
+        if ev.yaw_deg is None:
+            turned = "unknown"
+        else:
+            turn = max(turn_from_square_deg(ev.yaw_deg[o]) for o in (ev.action.obj, ev.neighbour))
+            turned = "turned" if turn > TURNED_DEG else "square"
         table[ev.action.kind, ev.kind, turned].append((float(np.mean(t)), true, not lo <= true <= hi))
     print("\nEvery box in the path of a stroke that was made: travel along the stroke (cm), the program's "
           "prediction from the true centres before against the truth.\n")

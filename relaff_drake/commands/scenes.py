@@ -74,10 +74,11 @@ def load_solvable(spec, model: str | None, threshold: float, belief_sd_cm: float
     def solvable(scene) -> bool:
         goal = goals.setdefault(scene.goal, load_goal(scene.goal))
         domain = build_domain(scene, goal, model_file)
-        rng = np.random.default_rng([spec.seed, zlib.crc32(scene.name.encode())])
+        key = zlib.crc32(scene.name.encode())
+        rng = np.random.default_rng([spec.seed, key])
         start = None
-        if belief_sd_cm > 0:
-            start = _belief(domain, scene, belief_sd_cm, np.random.default_rng([spec.seed, zlib.crc32(scene.name.encode()), 1]))
+        if belief_sd_cm > 0:  # its own stream, so the search's draws are those of the exact scene's
+            start = _belief(domain, scene, belief_sd_cm, np.random.default_rng([spec.seed, key, 1]))
         found = shortest_plan(domain, start, depth=spec.max_actions, samples=SOLVABLE_SAMPLES, threshold=threshold,
                               rng=rng)
         return found.sequence is not None
