@@ -26,11 +26,11 @@ import numpy as np
 def recorded_step(folder: Path, episode: str, step: int):
     """The true scene and the action of ``step`` of ``episode`` in a relaff eval result folder."""
     from relaff_drake.actions import parse_action
+    from relaff_drake.evaluation.records import read_records
     from relaff_drake.scene import parse_scene
 
     scenes = {s["name"]: s for s in json.loads((folder / "scenes.json").read_text())}
-    records = [json.loads(line) for line in (folder / "episodes.jsonl").read_text().splitlines()]
-    found = [r for r in records if r["name"] == episode]
+    found = [r for r in read_records(folder / "episodes.jsonl") if r["name"] == episode]
     if episode not in scenes or not found:
         raise SystemExit(f"{folder}: no episode {episode!r}")
     steps = found[-1]["steps"]

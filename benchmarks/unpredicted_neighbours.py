@@ -36,7 +36,6 @@ distance moved (cm, truth).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from collections import defaultdict
 from dataclasses import dataclass
@@ -47,13 +46,15 @@ import numpy as np
 from relaff_drake.actions import Action, parse_action
 from relaff_drake.catalogue import CATALOGUE
 from relaff_drake.estimator import unpredicted_object  # the estimator's notes, read back
+from relaff_drake.evaluation.records import read_records
 from relaff_drake.scene import Scene, load_scene_list
 
+from bench_contact import footprints, paddle_spans  # transition.dc's footprint/3 and paddle_span/3
 from eval_failures import MOVED_CM, TURNED_DEG, turn_from_square_deg  # benchmarks/eval_failures.py
 
-FOOTPRINT = {"sprism": (4.0, 8.5), "bprism": (4.0, 15.25), "lbar": (27.0, 6.0)}  # transition.dc
+FOOTPRINT = footprints()
 TAP_PADDLE_ACROSS_CM = (-11.0, 4.0)  # table y from the object's centre, both arms
-PUSH_PADDLE_ACROSS_CM = {"right": (-11.0, 3.0), "left": (-3.0, 11.0), "both": (-15.0, 15.0)}  # table x
+PUSH_PADDLE_ACROSS_CM = paddle_spans()  # table x
 TOUCHING_CM = 1.0
 
 KINDS = ("behind", "in the path, face on", "in the path, corner", "beside, under the paddle",
@@ -101,8 +102,7 @@ def _action_steps(folders: list[Path]):
     """(episode record, scene, shapes by id, step, next step, action) for every recorded action."""
     for folder in folders:
         scenes = {s.name: s for s in load_scene_list(folder / "scenes.json")}
-        for line in (folder / "episodes.jsonl").read_text().splitlines():
-            e = json.loads(line)
+        for e in read_records(folder / "episodes.jsonl"):
             scene = scenes[e["name"]]
             shapes = {o.id: CATALOGUE[o.model].shape for o in scene.objects}
             for step, after in zip(e["steps"], e["steps"][1:]):
@@ -170,25 +170,22 @@ class Predictor:
     def travel(self, ev: Event) -> np.ndarray:
         from planning.domain import build_domain
         from planning.goals import load_goal
-        from relaff_drake.dc.parser import parse_single
+        from planning.model_world import coordinate_rows
 
         # one domain per goal and objects (lists reuse scene names for other scenes)
         key = (ev.scene.goal, tuple((o.id, o.model) for o in ev.scene.objects))
         if key not in self._domains:
             self._domains[key] = build_domain(ev.scene, load_goal(ev.scene.goal), self.model,
                                               reachable=lambda *a: np.ones(np.shape(a[-1]), bool))
-        engine = self._domains[key].engine
-
-        def row(axis, oid):
-            return engine.state_index[("c", parse_single(f"{axis}({oid})"))]
-
-        ps = engine.prior(self.n, self.rng)
+        domain = self._domains[key]
+        rows = coordinate_rows(domain)
+        ps = domain.engine.prior(self.n, self.rng)
         for oid, (x, y) in ev.before.items():
-            ps.value[row("coordX", oid)], ps.value[row("coordY", oid)] = x, y
-        nxt = engine.step(ps, str(ev.action), self.rng)
+            ps.value[rows[oid][0]], ps.value[rows[oid][1]] = x, y
+        nxt = domain.engine.step(ps, str(ev.action), self.rng)
         ux, uy = ev.action.direction
-        x0, y0 = ev.before[ev.neighbour]
-        return (nxt.value[row("coordX", ev.neighbour)] - x0) * ux + (nxt.value[row("coordY", ev.neighbour)] - y0) * uy
+        (rx, ry), (x0, y0) = rows[ev.neighbour], ev.before[ev.neighbour]
+        return (nxt.value[rx] - x0) * ux + (nxt.value[ry] - y0) * uy
 
 
 def main(argv=None) -> int:

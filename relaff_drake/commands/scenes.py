@@ -88,13 +88,13 @@ def load_solvable(spec, model: str | None, threshold: float, belief_sd_cm: float
 
 def _belief(domain, scene, sd_cm: float, rng):
     """BELIEF_PARTICLES particles around the scene's centres, each coordinate N(centre, sd_cm^2)."""
-    from relaff_drake.dc.parser import parse_single
+    from planning.model_world import coordinate_rows
 
+    rows = coordinate_rows(domain)
     ps = domain.engine.prior(BELIEF_PARTICLES, rng)
     for o in scene.objects:
-        for axis, v in (("coordX", o.x), ("coordY", o.y)):
-            ps.value[domain.engine.state_index[("c", parse_single(f"{axis}({o.id})"))]] = \
-                v + sd_cm * rng.standard_normal(BELIEF_PARTICLES)
+        for row, v in zip(rows[o.id], (o.x, o.y)):
+            ps.value[row] = v + sd_cm * rng.standard_normal(BELIEF_PARTICLES)
     return ps
 
 
@@ -134,9 +134,9 @@ def run(args) -> int:
                           shapes=tuple(s.strip() for s in args.shapes.split(",")))
     if not 0.0 < args.solvable_p <= 1.0:
         raise UserError(f"--solvable-p must be in (0, 1], got {args.solvable_p}")
-    reach = load_arm_reach() if args.reachable or args.solvable else None
     if not args.solvable_belief_sd >= 0.0:
         raise UserError(f"--solvable-belief-sd must be 0 or more (cm), got {args.solvable_belief_sd}")
+    reach = load_arm_reach() if args.reachable or args.solvable else None
     solvable = load_solvable(spec, args.model, args.solvable_p, args.solvable_belief_sd) if args.solvable else None
     made = generate_scenes(spec, reach, solvable, progress=solvable is not None)
     out = Path(args.out)

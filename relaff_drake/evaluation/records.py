@@ -124,13 +124,18 @@ def make_record(scene_index: int, seed: int, name: str | None, goal: int, object
     return rec
 
 
+def record_line(record: dict) -> bytes:
+    """A record as it stands in episodes.jsonl: one compact JSON line."""
+    return (json.dumps(record, separators=(",", ":")) + "\n").encode()
+
+
 def append_record(path: Path, record: dict) -> None:
     """Append one record as one line with a single write on an O_APPEND file, then fsync.
 
     One write of one line means an interrupted run leaves at worst a torn last line, which
     `read_records` drops; every earlier episode is kept.
     """
-    line = (json.dumps(record, separators=(",", ":")) + "\n").encode()
+    line = record_line(record)
     fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
     try:
         os.write(fd, line)

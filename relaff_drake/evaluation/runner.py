@@ -39,7 +39,7 @@ from relaff_drake.evaluation.faults import Faults
 from relaff_drake.evaluation.provenance import RUN_FILE, record_command
 from relaff_drake.evaluation.records import (
     PERCEPTIONS, PLANNERS, WORLDS, EpisodeOptions, append_record, check_episode_result, make_record,
-    read_records, record_key,
+    read_records, record_key, record_line,
 )
 from relaff_drake.scene import Scene
 
@@ -218,7 +218,7 @@ def prepare_run_dir(out_dir: Path, scenes: list[Scene], config: RunConfig, resum
             unique = [r for r in unique if r.get("status") not in UNFINISHED]
             tmp = out_dir / (EPISODES_FILE + ".tmp")
             with open(tmp, "wb") as f:
-                f.write("".join(json.dumps(r, separators=(",", ":")) + "\n" for r in unique).encode())
+                f.write(b"".join(record_line(r) for r in unique))
                 f.flush()
                 os.fsync(f.fileno())
             os.replace(tmp, out_dir / EPISODES_FILE)
