@@ -21,7 +21,8 @@ the action relative to the acted-on object's (along the stroke, across it) and t
 - beside, other: none of these.
 
 With --predicted, a second table checks the learned program on every box in the path of every
-stroke that was made (not only those noted as unpredicted, which would pick the misses): its
+stroke that was made, and every box ahead of one in the path face on that it would strike in turn
+(not only those noted as unpredicted, which would pick the misses): its
 predicted travel along the stroke (transition.dc and the learned clauses, sampled from the true
 centres before the action) beside the true travel, and how often the truth fell outside the
 prediction's 10-90% range (20% if the program were calibrated). Rows split the boxes by whether
@@ -37,6 +38,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import zlib
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
@@ -110,9 +112,9 @@ def _action_steps(folders: list[Path]):
                     yield e, scene, shapes, step, after, parse_action(step["action"])
 
 
-def _event_key(e: dict, step: dict, oid: str) -> tuple:
+def _event_key(name: str, action: str, oid: str, before: dict) -> tuple:
     """The same scene, state, action and neighbour: one event, whichever run it recurs in."""
-    return e["name"], step["action"], oid, tuple((o, tuple(c)) for o, c in sorted(step["truth"].items()))
+    return name, str(action), oid, tuple((o, tuple(c)) for o, c in sorted(before.items()))
 
 
 def events(folders: list[Path]):
@@ -123,9 +125,10 @@ def events(folders: list[Path]):
         moved = {o: math.hypot(now[o][0] - before[o][0], now[o][1] - before[o][1]) for o in before}
         for note in after["belief"].get("notes", []):
             oid = unpredicted_object(note)
-            if oid is None or oid == action.obj or moved[oid] <= MOVED_CM or _event_key(e, step, oid) in seen:
+            key = _event_key(e["name"], step["action"], oid, before)
+            if oid is None or oid == action.obj or moved[oid] <= MOVED_CM or key in seen:
                 continue
-            seen.add(_event_key(e, step, oid))
+            seen.add(key)
             movers = [(before[p], FOOTPRINT[shapes[p]]) for p in before
                       if p not in (oid, action.obj) and moved[p] > MOVED_CM]
             kind = where(action, before[action.obj], before[oid], FOOTPRINT[shapes[action.obj]],
@@ -140,23 +143,39 @@ NOT_MADE = ("was not executed", "stopped the approach", "stroke cut short")
 AHEAD_CM = 35.0
 
 
+# A box clear of the stroke's path that lies face on ahead of a box that is in it, face on: where a
+# struck box would strike it in turn. transition.dc carries only the struck box; a variant that
+# carried this one too predicted worse (docs/benchmarks.md, session 12).
+SECOND_LINK = "ahead of a box struck face on, face on"
+
+
 def boxes_in_path(folders: list[Path]):
-    """Every box in the path (KINDS 1-2) of every stroke that was made, once each (Event)."""
+    """Every box in the path (KINDS 1-2) of every stroke that was made, and every box ahead of one
+    struck face on (SECOND_LINK), once each (Event)."""
     seen = set()
     for e, scene, shapes, step, after, action in _action_steps(folders):
         if any(m in n for n in after["belief"]["notes"] for m in NOT_MADE):
             continue
         before, now = step["truth"], after["truth"]
         ux, uy = action.direction
-        for oid in before:
-            if oid == action.obj or _event_key(e, step, oid) in seen:
+
+        def kind_of(striker, oid):
+            kind = where(action, before[striker], before[oid], FOOTPRINT[shapes[striker]], FOOTPRINT[shapes[oid]], [])
+            ahead = (before[oid][0] - before[striker][0]) * ux + (before[oid][1] - before[striker][1]) * uy
+            return kind if ahead <= AHEAD_CM else None
+
+        def face_on(striker, oid):  # and both prisms, as transition.dc's keeps_line/2
+            return kind_of(striker, oid) == KINDS[1] and "lbar" not in (shapes[striker], shapes[oid])
+
+        kinds = {oid: kind_of(action.obj, oid) for oid in before if oid != action.obj}
+        struck = [oid for oid in kinds if face_on(action.obj, oid)]
+        for oid, kind in kinds.items():
+            if kind not in KINDS[1:3]:
+                kind = SECOND_LINK if any(face_on(s, oid) for s in struck if s != oid) else None
+            key = _event_key(e["name"], step["action"], oid, before)
+            if kind is None or key in seen:
                 continue
-            kind = where(action, before[action.obj], before[oid], FOOTPRINT[shapes[action.obj]],
-                         FOOTPRINT[shapes[oid]], [])
-            ahead = (before[oid][0] - before[action.obj][0]) * ux + (before[oid][1] - before[action.obj][1]) * uy
-            if kind not in KINDS[1:3] or ahead > AHEAD_CM:
-                continue
-            seen.add(_event_key(e, step, oid))
+            seen.add(key)
             yield Event(scene, action, oid, kind, 0.0, not e["success"], before, now, step.get("truth_yaw_deg"))
 
 
@@ -165,7 +184,7 @@ class Predictor:
     centres before the action (N particles)."""
 
     def __init__(self, model: str | None, n: int = 2000, seed: int = 0):
-        self.model, self.n, self.rng, self._domains = model, n, np.random.default_rng(seed), {}
+        self.model, self.n, self.seed, self._domains = model, n, seed, {}
 
     def travel(self, ev: Event) -> np.ndarray:
         from planning.domain import build_domain
@@ -179,10 +198,13 @@ class Predictor:
                                               reachable=lambda *a: np.ones(np.shape(a[-1]), bool))
         domain = self._domains[key]
         rows = coordinate_rows(domain)
-        ps = domain.engine.prior(self.n, self.rng)
+        # a generator of the event's own, so that its prediction does not depend on the other events read
+        event = _event_key(ev.scene.name, ev.action, ev.neighbour, ev.before)
+        rng = np.random.default_rng([self.seed, zlib.crc32(repr(event).encode())])
+        ps = domain.engine.prior(self.n, rng)
         for oid, (x, y) in ev.before.items():
             ps.value[rows[oid][0]], ps.value[rows[oid][1]] = x, y
-        nxt = domain.engine.step(ps, str(ev.action), self.rng)
+        nxt = domain.engine.step(ps, str(ev.action), rng)
         ux, uy = ev.action.direction
         (rx, ry), (x0, y0) = rows[ev.neighbour], ev.before[ev.neighbour]
         return (nxt.value[rx] - x0) * ux + (nxt.value[ry] - y0) * uy
