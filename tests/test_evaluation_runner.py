@@ -242,3 +242,22 @@ def test_an_episode_stuck_in_native_code_is_killed_in_the_pool(scenes, tmp_path)
     fresh = run_episodes(scenes[:4], loops.seeded_loop, tmp_path / "fresh", config=RunConfig(seed=2),
                          workers=1, progress=False)
     assert outcome([recs[i] for i in (0, 2, 3)]) == outcome([fresh[i] for i in (0, 2, 3)])
+
+
+def test_an_episode_stuck_in_native_code_on_dask_is_timed_out_and_its_worker_restarted(scenes, tmp_path):
+    pytest.importorskip("distributed")
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(loops)  # the workers cannot import the tests folder
+    try:
+        start = time.monotonic()
+        recs = run_episodes(scenes[:4], loops.native_hang_loop, tmp_path, config=RunConfig(seed=2, timeout_s=0.5),
+                            workers=2, backend="dask", progress=False, hard_grace_s=1.0)
+    finally:
+        cloudpickle.unregister_pickle_by_value(loops)
+    assert time.monotonic() - start < 60  # not the 120 s the episode sleeps
+    assert recs[1]["status"] == "timeout" and "Dask worker" in recs[1]["error"] and "was restarted" in recs[1]["error"]
+    assert [r["status"] for r in recs[:1] + recs[2:]] == ["ok", "ok", "ok"]
+    fresh = run_episodes(scenes[:4], loops.seeded_loop, tmp_path / "fresh", config=RunConfig(seed=2),
+                         workers=1, progress=False)
+    assert outcome([recs[i] for i in (0, 2, 3)]) == outcome([fresh[i] for i in (0, 2, 3)])

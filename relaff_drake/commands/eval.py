@@ -28,7 +28,8 @@ def add_arguments(parser) -> None:
                         help="perception-noise=SIGMA_CM,friction=±R,missed-detection=P,action-noise=SIGMA_CM")
     parser.add_argument("--timeout", type=float, default=900.0,
                         help="seconds an episode may take before it is recorded as timed out (default 900); "
-                             "in the process pool a worker stuck in native code is killed 60 s later")
+                             "an episode stuck in native code, which the timeout cannot interrupt, is recorded as "
+                             "timed out 60 s after it and its worker killed (a Dask worker: restarted by its nanny)")
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=None,
                        help="episodes in parallel (default: the number of cores; 1 runs in this process)")

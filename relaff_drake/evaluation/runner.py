@@ -53,9 +53,13 @@ SCENES_FILE = "scenes.json"
 # A worker process that dies (a crash in native code) takes its episode with it; the episode is
 # retried alone, and recorded as a failure when it kills its worker this many times.
 MAX_WORKER_DEATHS = 2
-# An episode stuck in native code ignores the timeout's exception; in the process pool its worker
-# is killed once it is this long past the timeout (the other episodes in flight are run again).
+# An episode stuck in native code ignores the timeout's exception; its worker is killed once it is
+# this long past the timeout (in the process pool the other episodes in flight are run again; on
+# Dask the worker's nanny restarts it and the scheduler gives its other tasks to a live worker).
 HARD_GRACE_S = 60.0
+# Dask: each episode says where it runs in the scheduler's metadata under this name (and the run's
+# token), so that the client can time it from its start, not from its submission.
+RUNNING_METADATA = "relaff-episodes-running"
 
 
 class EpisodeTimeout(Exception):
@@ -379,23 +383,60 @@ def _dask_client(workers: int, scheduler: str | None):
             cluster.close()
 
 
-def _run_dask(tasks, episode_fn, config, client, progress):
-    from distributed import as_completed
+def _run_one_on_dask(episode_fn, scene, options, timeout_s, token, key):
+    """run_one on a Dask worker, first telling the scheduler which worker it started on."""
+    from distributed import get_client, get_worker
 
+    get_client().set_metadata([RUNNING_METADATA, token, key], get_worker().address)
+    return run_one(episode_fn, scene, options, timeout_s)
+
+
+def _run_dask(tasks, episode_fn, config, client, progress, hard_grace_s=HARD_GRACE_S):
+    """Every task on the cluster. An episode still running ``hard_grace_s`` past the timeout (stuck
+    in native code, where the timeout's exception never lands) is recorded as timed out and its
+    worker restarted (a worker without a nanny cannot be: the note says so, and the worker stays
+    stuck)."""
+    token = os.urandom(8).hex()  # this run's, so that another run's metadata is never read as ours
     futures = {}
     for i, scene, options in tasks:
-        fut = client.submit(run_one, episode_fn, scene, options, config.timeout_s, pure=False,
-                            key=f"episode-{i}-{options.seed}")
+        key = f"episode-{i}-{options.seed}"
+        fut = client.submit(_run_one_on_dask, episode_fn, scene, options, config.timeout_s, token, key,
+                            pure=False, key=key)
         futures[fut] = (i, scene, options)
+    started: dict[str, float] = {}  # key -> when this client first saw it running
     try:
-        for fut in as_completed(list(futures)):
-            i, scene, options = futures.pop(fut)
-            try:
-                progress.add(fut.result())
-            except Exception as e:  # a worker killed by this episode, or a failed transfer
-                progress.add(_failure(i, scene, options, f"{type(e).__name__}: {e}"))
+        while futures:
+            finished = [f for f in futures if f.done()]
+            for fut in finished:
+                i, scene, options = futures.pop(fut)
+                try:
+                    progress.add(fut.result())
+                except Exception as e:  # a worker killed by this episode, or a failed transfer
+                    progress.add(_failure(i, scene, options, f"{type(e).__name__}: {e}"))
+            if config.timeout_s is not None and futures:
+                for fut, addr in _stuck(client, futures, token, started, config.timeout_s + hard_grace_s):
+                    i, scene, options = futures.pop(fut)
+                    client.cancel([fut])
+                    status = client.restart_workers([addr], raise_for_error=False).get(addr)
+                    fate = "was restarted" if status == "OK" else f"could not be restarted ({status})"
+                    progress.add(_failure(i, scene, options, f"the episode did not return {hard_grace_s:g} s "
+                                          f"after its timeout of {config.timeout_s:g} s (stuck in native "
+                                          f"code?); its Dask worker {addr} {fate}", "timeout"))
+            if not finished:
+                time.sleep(0.2)
     finally:
         client.cancel(list(futures))  # interrupted: the cluster stops the rest
+
+
+def _stuck(client, futures, token, started, limit_s):
+    """(future, worker address) of the episodes that have been running longer than ``limit_s``."""
+    running = client.get_metadata([RUNNING_METADATA, token], default={})
+    now, out = time.monotonic(), []
+    for fut in futures:
+        addr = running.get(fut.key)
+        if addr is not None and now - started.setdefault(fut.key, now) > limit_s:
+            out.append((fut, addr))
+    return out
 
 
 def run_episodes(scenes: list[Scene], episode_fn: EpisodeFn, out_dir: str | Path, *,
@@ -420,8 +461,9 @@ def run_episodes(scenes: list[Scene], episode_fn: EpisodeFn, out_dir: str | Path
             (prepare_run_dir).
         progress: show a tqdm bar with ETA on stderr.
         command: the command line that started this run, kept in DIR/run.json with the machine.
-        hard_grace_s: process pool only: seconds past the timeout after which a worker whose
-            episode never returns (native code) is killed and the episode recorded as timed out.
+        hard_grace_s: seconds past the timeout after which a worker whose episode never returns
+            (native code) is killed (the pool's) or restarted (Dask's, through its nanny) and the
+            episode recorded as timed out.
 
     Returns:
         One record per scene (earlier ones from the log when resuming), sorted by scene index.
@@ -451,7 +493,7 @@ def run_episodes(scenes: list[Scene], episode_fn: EpisodeFn, out_dir: str | Path
         bar = _Progress(out_dir, len(scenes), done, progress)
         stack.callback(bar.close)
         if client is not None:
-            _run_dask(tasks, episode_fn, config, client, bar)
+            _run_dask(tasks, episode_fn, config, client, bar, hard_grace_s)
         elif workers == 1:
             _run_serial(tasks, episode_fn, config, bar)
         else:
