@@ -193,13 +193,16 @@ def footprint_extent_cm(belief: ObjectBelief, axis: tuple[float, float]) -> floa
     return float(proj.max() - proj.min())
 
 
-def hand_strokes(action: Action, belief: ObjectBelief, extra_gap_cm: float = 0.0) -> list[HandStroke]:
+def hand_strokes(action: Action, belief: ObjectBelief, extra_gap_cm: float = 0.0,
+                 face_shift_cm: float = 0.0) -> list[HandStroke]:
     """The hand stroke(s) of ``action`` on an object believed to be at ``belief``.
 
     Args:
         action: tap/push with arm and distance (cm).
         belief: the object's believed centre, yaw, size and uncertainty (table frame, cm).
         extra_gap_cm: start this much further back still (LEAN_EXTRA_GAPS_CM).
+        face_shift_cm: start this much aside, across the stroke (table +y for a tap, +x for a
+            push; FACE_SHIFTS_CM).
     Returns:
         One HandStroke per arm used (left first for the two-arm push). The stroke starts
         approach_gap_cm (+ extra_gap_cm) before the landmark point and ends where it would from
@@ -208,7 +211,8 @@ def hand_strokes(action: Action, belief: ObjectBelief, extra_gap_cm: float = 0.0
     u = action.direction  # table frame unit vector
     lm = landmark_cm(u, belief)
     gap = approach_gap_cm(u, belief) + extra_gap_cm
-    start = lm - np.array(u) * gap
+    across = np.array([abs(u[1]), abs(u[0])])  # +y for a tap (along x), +x for a push (along y)
+    start = lm - np.array(u) * gap + across * face_shift_cm
     d_W = table_to_world_vector(u[0], u[1])
     d_W = d_W / np.linalg.norm(d_W)
     D = (action.distance_cm + gap - PRE_ACTION_GAP_CM) / 100.0
@@ -310,6 +314,15 @@ LEANED_BACK = "the paddle leaned past the object's face at the pre-action pose: 
 # every paddle corner behind the face of each such neighbour that the contact point lies furthest
 # outside of (keep_out_plane), where the arm can; elsewhere nothing changes.
 KEPT_OFF = "the paddle would have come down on a neighbour: it was turned to keep off it"
+# The action spaces are IK maps on a 2 cm grid (planning/reachability.py), so at the edge of an arm's
+# reach a cell can say yes where the pre-action pose itself has no IK solution: a left tap of a big
+# prism in eval/idealised_belief.json's g3_n2_c08 was refused at table (-1.5, 27.3) cm in every
+# physics run, and its scene has no plan without it. Then a tap comes down at the first of these
+# shifts along the object's face (table y, away from the robot first: the arms reach further
+# there) that the arm reaches, no more than a quarter of the face's length off its centre: the
+# level paddle still strikes the face, 1 cm off-centre on g3_n2_c08's 16 cm face.
+FACE_SHIFTS_CM = (1.0, -1.0, 2.0, -2.0)
+SHIFTED_ALONG_FACE = "the pre-action pose was out of reach: the hand came down {:+g} cm along the object's face"
 # The plane lies this much beyond the box's margin, so that IK's solutions on it (the cost pulls the
 # paddle there) count as clear of the box within the solver's tolerance.
 KEEP_OUT_SLACK_M = 0.002
@@ -660,9 +673,21 @@ class MotorSkills:
                 if failed_nominal is None:
                     strokes, q_pre, failed = nominal, q_nominal, None
                     notes.append(NOMINAL_GAP)
+            shift = 0.0
+            if failed is not None and action.kind == "tap":
+                face_cm = footprint_extent_cm(belief, (0.0, 1.0))
+                for shift in (s for s in FACE_SHIFTS_CM if abs(s) <= face_cm / 4):
+                    shifted = hand_strokes(action, gap_belief, face_shift_cm=shift)
+                    q_shifted, failed_shifted = self._solve_starts(shifted, q_now)
+                    if failed_shifted is None:
+                        strokes, q_pre, failed = shifted, q_shifted, None
+                        notes.append(SHIFTED_ALONG_FACE.format(shift))
+                        break
+                else:
+                    shift = 0.0
             if failed is None and self._leans_past_face(strokes, q_pre, action, belief):
                 for extra in LEAN_EXTRA_GAPS_CM:
-                    wider = hand_strokes(action, gap_belief, extra_gap_cm=extra)
+                    wider = hand_strokes(action, gap_belief, extra_gap_cm=extra, face_shift_cm=shift)
                     q_wide, failed_wide = self._solve_starts(wider, q_now)
                     if failed_wide is None and not self._leans_past_face(wider, q_wide, action, belief):
                         strokes, q_pre = wider, q_wide

@@ -298,6 +298,25 @@ def test_a_tap_paddle_that_would_come_down_on_a_neighbour_is_turned_to_keep_off_
     assert np.hypot(*out.displacement("o2")) < 0.5
 
 
+def test_a_tap_whose_pre_action_pose_is_just_out_of_reach_comes_down_along_the_face(skills):
+    # The physics evaluations' g3_n2_c08 (eval/idealised_belief.json, every seed): the left tap of
+    # the big prism o1 at (-5.49, 27.3) was refused (no IK solution for its pre-action pose, where
+    # the 2 cm IK map said yes). The hand now comes down 1 cm further along the face and the tap is
+    # made; where the nominal pose is reachable nothing changes.
+    action = parse_action("tap(o1,left,10)")
+    edge = M.ObjectBelief(-5.49, 27.3, 0.0, (4.0, 16.0, 8.0), (0.25, 0.25))
+    plan = skills.plan(action, edge, skills.q_home)
+    assert plan.notes == [M.SHIFTED_ALONG_FACE.format(1.0)]
+    (nominal,) = M.hand_strokes(action, edge)
+    start = skills.ik.contact_point_W("left", "tap", plan.segments[1].knots[0])
+    assert start - nominal.start_W == pytest.approx([0.0, 0.01, 0.0], abs=M.POSITION_TOL_M + 1e-4)  # +1 cm in y
+    inside = M.ObjectBelief(-5.49, 31.3, 0.0, (4.0, 16.0, 8.0), (0.25, 0.25))
+    assert skills.plan(action, inside, skills.q_home).notes == []
+    # a shift is across the stroke: table +y for a tap
+    (two,) = M.hand_strokes(action, edge, face_shift_cm=2.0)
+    assert two.start_W - nominal.start_W == pytest.approx([0.0, 0.02, 0.0])
+
+
 def test_near_push_is_not_stopped_and_moves_its_object():
     from diagrams.run_action import simulate_action
     from relaff_drake.scene import parse_scene
