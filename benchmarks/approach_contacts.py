@@ -11,7 +11,8 @@ yaws were recorded, in session 11, replay step 0 only.)
 simulates the action as `relaff act` does (diagrams/run_action.py: the station and the
 ActionExecutor, the object's true pose as the belief) and, at every simulator step where a hand
 feels a force, lists each new pair of geometries in contact (hydroelastic or point contact) with
-the time, where (table frame, cm) and the force, then the executor's final status.
+the time, where (table frame, cm) and the force, then the executor's final status and how far
+each object moved (`relaff act`'s simulation of the same action).
 """
 
 from __future__ import annotations
@@ -126,6 +127,12 @@ def main(argv=None) -> int:
     simulator.Initialize()
     simulator.AdvanceTo(args.max_time)
     print(f"\n{status.Eval(root)}")
+    # What the action did, as `relaff act` simulates it (to the end of the retreat, the boxes settled).
+    out = run_action.simulate_action(scene, action, check_reach=False)
+    print("\n| object | moved x, y (cm) | yaw before -> after (deg) |\n|---|---|---|")
+    for oid in scene.ids:
+        (dx, dy), b, a = out.displacement(oid), out.before[oid], out.after[oid]
+        print(f"| {oid} | {dx:+.2f}, {dy:+.2f} | {b[2]:.1f} -> {a[2]:.1f} |")
     return 0
 
 
