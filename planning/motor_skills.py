@@ -317,10 +317,11 @@ KEPT_OFF = "the paddle would have come down on a neighbour: it was turned to kee
 # The action spaces are IK maps on a 2 cm grid (planning/reachability.py), so at the edge of an arm's
 # reach a cell can say yes where the pre-action pose itself has no IK solution: a left tap of a big
 # prism in eval/idealised_belief.json's g3_n2_c08 was refused at table (-1.5, 27.3) cm in every
-# physics run, and its scene has no plan without it. Then a tap comes down at the first of these
-# shifts along the object's face (table y, away from the robot first: the arms reach further
-# there) that the arm reaches, no more than a quarter of the face's length off its centre: the
-# level paddle still strikes the face, 1 cm off-centre on g3_n2_c08's 16 cm face.
+# physics run, and every plan the search found for that scene needs it. Then a tap comes down at
+# the first of these shifts along the object's face (table y, away from the robot first: the arms
+# reach further there) that the arm reaches, no more than a quarter of the face's length off its
+# centre: the level paddle still strikes the face, 1 cm off-centre on g3_n2_c08's 16 cm face.
+# (Strokes given to plan(), as the action-noise fault's, are made as given.)
 FACE_SHIFTS_CM = (1.0, -1.0, 2.0, -2.0)
 SHIFTED_ALONG_FACE = "the pre-action pose was out of reach: the hand came down {:+g} cm along the object's face"
 # The plane lies this much beyond the box's margin, so that IK's solutions on it (the cost pulls the
