@@ -682,6 +682,8 @@ class MotorSkills:
                     q_shifted, failed_shifted = self._solve_starts(shifted, q_now)
                     if failed_shifted is None:
                         strokes, q_pre, failed = shifted, q_shifted, None
+                        if approach_gap_cm(action.direction, gap_belief) != approach_gap_cm(action.direction, belief):
+                            notes.append(NOMINAL_GAP)  # the shift was tried at the nominal gap
                         notes.append(SHIFTED_ALONG_FACE.format(shift))
                         break
                 else:

@@ -60,6 +60,8 @@ HARD_GRACE_S = 60.0
 # Dask: each episode says where it runs in the scheduler's metadata under this name (and the run's
 # token), so that the client can time it from its start, not from its submission.
 RUNNING_METADATA = "relaff-episodes-running"
+# ... and how often the client reads it.
+DASK_CHECK_S = 1.0
 
 
 class EpisodeTimeout(Exception):
@@ -384,18 +386,21 @@ def _dask_client(workers: int, scheduler: str | None):
 
 
 def _run_one_on_dask(episode_fn, scene, options, timeout_s, token, key):
-    """run_one on a Dask worker, first telling the scheduler which worker it started on."""
+    """run_one on a Dask worker, first telling the scheduler which worker it started on. Each
+    attempt writes a value of its own: a task the scheduler runs again (its worker lost) is timed
+    afresh."""
     from distributed import get_client, get_worker
 
-    get_client().set_metadata([RUNNING_METADATA, token, key], get_worker().address)
+    get_client().set_metadata([RUNNING_METADATA, token, key], [get_worker().address, os.urandom(8).hex()])
     return run_one(episode_fn, scene, options, timeout_s)
 
 
 def _run_dask(tasks, episode_fn, config, client, progress, hard_grace_s=HARD_GRACE_S):
     """Every task on the cluster. An episode still running ``hard_grace_s`` past the timeout (stuck
     in native code, where the timeout's exception never lands) is recorded as timed out and its
-    worker restarted (a worker without a nanny cannot be: the note says so, and the worker stays
-    stuck)."""
+    worker restarted through its nanny; the record says when it cannot be (no nanny, or the worker
+    is gone), and the run goes on. Tasks queued on a restarted worker go to a live one; the
+    scheduler counts the loss against them, and one lost this way three times ends as an error."""
     token = os.urandom(8).hex()  # this run's, so that another run's metadata is never read as ours
     futures = {}
     for i, scene, options in tasks:
@@ -403,7 +408,8 @@ def _run_dask(tasks, episode_fn, config, client, progress, hard_grace_s=HARD_GRA
         fut = client.submit(_run_one_on_dask, episode_fn, scene, options, config.timeout_s, token, key,
                             pure=False, key=key)
         futures[fut] = (i, scene, options)
-    started: dict[str, float] = {}  # key -> when this client first saw it running
+    started: dict[str, tuple[str, float]] = {}  # key -> (its attempt's id, when this client first saw it)
+    next_check = time.monotonic()
     try:
         while futures:
             finished = [f for f in futures if f.done()]
@@ -413,30 +419,57 @@ def _run_dask(tasks, episode_fn, config, client, progress, hard_grace_s=HARD_GRA
                     progress.add(fut.result())
                 except Exception as e:  # a worker killed by this episode, or a failed transfer
                     progress.add(_failure(i, scene, options, f"{type(e).__name__}: {e}"))
-            if config.timeout_s is not None and futures:
-                for fut, addr in _stuck(client, futures, token, started, config.timeout_s + hard_grace_s):
+            if config.timeout_s is not None and futures and time.monotonic() >= next_check:
+                next_check = time.monotonic() + DASK_CHECK_S
+                stuck = [(f, a) for f, a in _stuck(client, futures, token, started, config.timeout_s + hard_grace_s)
+                         if not f.done()]  # one that just returned is collected above, next time round
+                fates = _restart(client, {a for _, a in stuck})
+                for fut, addr in stuck:
                     i, scene, options = futures.pop(fut)
                     client.cancel([fut])
-                    status = client.restart_workers([addr], raise_for_error=False).get(addr)
-                    fate = "was restarted" if status == "OK" else f"could not be restarted ({status})"
                     progress.add(_failure(i, scene, options, f"the episode did not return {hard_grace_s:g} s "
                                           f"after its timeout of {config.timeout_s:g} s (stuck in native "
-                                          f"code?); its Dask worker {addr} {fate}", "timeout"))
+                                          f"code?); its Dask worker {addr} {fates[addr]}", "timeout"))
             if not finished:
                 time.sleep(0.2)
     finally:
         client.cancel(list(futures))  # interrupted: the cluster stops the rest
+        try:
+            client.set_metadata([RUNNING_METADATA, token], {})  # leave a long-lived scheduler clean
+        except Exception:  # the cluster may already be gone
+            pass
 
 
 def _stuck(client, futures, token, started, limit_s):
-    """(future, worker address) of the episodes that have been running longer than ``limit_s``."""
+    """(future, worker address) of the episodes whose current attempt has been running longer than
+    ``limit_s``."""
     running = client.get_metadata([RUNNING_METADATA, token], default={})
     now, out = time.monotonic(), []
     for fut in futures:
-        addr = running.get(fut.key)
-        if addr is not None and now - started.setdefault(fut.key, now) > limit_s:
+        if fut.key not in running:
+            continue
+        addr, attempt = running[fut.key]
+        if started.get(fut.key, (None,))[0] != attempt:
+            started[fut.key] = (attempt, now)
+        elif now - started[fut.key][1] > limit_s:
             out.append((fut, addr))
     return out
+
+
+def _restart(client, addresses) -> dict[str, str]:
+    """Restart each worker once; what became of each, for the episode's record."""
+    alive = set(client.scheduler_info(n_workers=-1)["workers"]) if addresses else set()
+    fates = {}
+    for addr in addresses:
+        if addr not in alive:
+            fates[addr] = "was already gone"
+            continue
+        try:
+            status = client.restart_workers([addr], raise_for_error=False).get(addr)
+        except Exception as e:  # no nanny to restart it (ValueError), or it left meanwhile
+            status = f"{type(e).__name__}: {e}"
+        fates[addr] = "was restarted" if status == "OK" else f"could not be restarted ({status}); it may stay stuck"
+    return fates
 
 
 def run_episodes(scenes: list[Scene], episode_fn: EpisodeFn, out_dir: str | Path, *,
