@@ -71,3 +71,24 @@ def native_hang_loop(scene, goal, options):
     if options.scene_index == 1:
         time.sleep(120)
     return seeded_loop(scene, goal, options)
+
+
+def brief_native_hang_loop(scene, goal, options):
+    """As native_hang_loop, but scene 1 blocks for 6 s only: long past a sub-second timeout, short
+    enough that an in-process cluster, which cannot stop the thread, closes soon after."""
+    if options.scene_index == 1:
+        time.sleep(6)
+    return seeded_loop(scene, goal, options)
+
+
+def busy_after_hang_loop(scene, goal, options):
+    """Scene 0 blocks in C for 60 s; scenes 1 and 2 compute for 2 and 2.5 s (a healthy episode that
+    a worker's restart may make the scheduler run again)."""
+    i = options.scene_index
+    if i == 0:
+        time.sleep(60)
+    elif i in (1, 2):
+        end = time.monotonic() + (2.0 if i == 1 else 2.5)
+        while time.monotonic() < end:
+            pass
+    return seeded_loop(scene, goal, options)

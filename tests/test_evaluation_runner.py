@@ -261,3 +261,32 @@ def test_an_episode_stuck_in_native_code_on_dask_is_timed_out_and_its_worker_res
     fresh = run_episodes(scenes[:4], loops.seeded_loop, tmp_path / "fresh", config=RunConfig(seed=2),
                          workers=1, progress=False)
     assert outcome([recs[i] for i in (0, 2, 3)]) == outcome([fresh[i] for i in (0, 2, 3)])
+
+
+def test_a_stuck_episode_on_workers_without_a_nanny_is_timed_out_and_the_run_goes_on(scenes, tmp_path):
+    # An external cluster whose workers run without a nanny cannot restart one: the episode is still
+    # recorded as timed out, with that said, and the other episodes finish on the other worker.
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        recs = run_episodes(scenes[:4], loops.brief_native_hang_loop, tmp_path,
+                            config=RunConfig(seed=2, timeout_s=0.5), scheduler=cluster.scheduler_address,
+                            progress=False, hard_grace_s=1.0)
+    assert recs[1]["status"] == "timeout" and "could not be restarted" in recs[1]["error"]
+    assert [r["status"] for r in recs[:1] + recs[2:]] == ["ok", "ok", "ok"]
+
+
+def test_an_episode_run_again_after_its_worker_was_restarted_is_timed_from_its_new_start(scenes, tmp_path):
+    # One worker, two threads: restarting it for the stuck scene 0 also stops scene 1, which the
+    # scheduler then runs again. Timed from its first start it would look stuck (3 + 1 s) too.
+    distributed = pytest.importorskip("distributed")
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(loops)
+    try:
+        with distributed.LocalCluster(n_workers=1, threads_per_worker=2, dashboard_address=None) as cluster:
+            recs = run_episodes(scenes[:4], loops.busy_after_hang_loop, tmp_path,
+                                config=RunConfig(seed=2, timeout_s=3.0), scheduler=cluster.scheduler_address,
+                                progress=False, hard_grace_s=1.0)
+    finally:
+        cloudpickle.unregister_pickle_by_value(loops)
+    assert [r["status"] for r in recs] == ["timeout", "ok", "ok", "ok"]
