@@ -442,14 +442,18 @@ def _run_dask(tasks, episode_fn, config, client, progress, hard_grace_s=HARD_GRA
 
 def _stuck(client, futures, token, started, limit_s):
     """(future, worker address) of the episodes whose current attempt has been running longer than
-    ``limit_s``."""
+    ``limit_s``. An attempt whose worker the scheduler no longer has is over (the task waits to run
+    again, perhaps behind many others): it is not timed."""
     running = client.get_metadata([RUNNING_METADATA, token], default={})
+    alive = set(client.scheduler_info(n_workers=-1)["workers"]) if running else set()
     now, out = time.monotonic(), []
     for fut in futures:
         if fut.key not in running:
             continue
         addr, attempt = running[fut.key]
-        if started.get(fut.key, (None,))[0] != attempt:
+        if addr not in alive:
+            started.pop(fut.key, None)
+        elif started.get(fut.key, (None,))[0] != attempt:
             started[fut.key] = (attempt, now)
         elif now - started[fut.key][1] > limit_s:
             out.append((fut, addr))
