@@ -391,8 +391,19 @@ def _run_one_on_dask(episode_fn, scene, options, timeout_s, token, key):
     afresh."""
     from distributed import get_client, get_worker
 
-    get_client().set_metadata([RUNNING_METADATA, token, key], [get_worker().address, os.urandom(8).hex()])
-    return run_one(episode_fn, scene, options, timeout_s)
+    where = [RUNNING_METADATA, token, key]
+    try:
+        get_client().set_metadata(where, [get_worker().address, os.urandom(8).hex()])
+    except OSError:  # the scheduler out of reach a moment: the episode runs, unwatched
+        where = None
+    try:
+        return run_one(episode_fn, scene, options, timeout_s)
+    finally:
+        if where is not None:
+            try:
+                get_client().set_metadata(where, None)  # returned: no longer running
+            except OSError:
+                pass
 
 
 def _run_dask(tasks, episode_fn, config, client, progress, hard_grace_s=HARD_GRACE_S):
@@ -404,7 +415,7 @@ def _run_dask(tasks, episode_fn, config, client, progress, hard_grace_s=HARD_GRA
     token = os.urandom(8).hex()  # this run's, so that another run's metadata is never read as ours
     futures = {}
     for i, scene, options in tasks:
-        key = f"episode-{i}-{options.seed}"
+        key = f"episode-{i}-{options.seed}-{token}"  # two sweeps on one scheduler never share a task
         fut = client.submit(_run_one_on_dask, episode_fn, scene, options, config.timeout_s, token, key,
                             pure=False, key=key)
         futures[fut] = (i, scene, options)
@@ -423,10 +434,11 @@ def _run_dask(tasks, episode_fn, config, client, progress, hard_grace_s=HARD_GRA
                 next_check = time.monotonic() + DASK_CHECK_S
                 stuck = [(f, a) for f, a in _stuck(client, futures, token, started, config.timeout_s + hard_grace_s)
                          if not f.done()]  # one that just returned is collected above, next time round
+                # cancelled first: else the scheduler hands the task to another worker once its own leaves
+                client.cancel([f for f, _ in stuck])
                 fates = _restart(client, {a for _, a in stuck})
                 for fut, addr in stuck:
                     i, scene, options = futures.pop(fut)
-                    client.cancel([fut])
                     progress.add(_failure(i, scene, options, f"the episode did not return {hard_grace_s:g} s "
                                           f"after its timeout of {config.timeout_s:g} s (stuck in native "
                                           f"code?); its Dask worker {addr} {fates[addr]}", "timeout"))
@@ -444,11 +456,14 @@ def _stuck(client, futures, token, started, limit_s):
     """(future, worker address) of the episodes whose current attempt has been running longer than
     ``limit_s``. An attempt whose worker the scheduler no longer has is over (the task waits to run
     again, perhaps behind many others): it is not timed."""
-    running = client.get_metadata([RUNNING_METADATA, token], default={})
-    alive = set(client.scheduler_info(n_workers=-1)["workers"]) if running else set()
+    try:
+        running = client.get_metadata([RUNNING_METADATA, token], default={})
+        alive = set(client.scheduler_info(n_workers=-1)["workers"]) if running else set()
+    except OSError:  # the scheduler out of reach a moment: judge nothing this time
+        return []
     now, out = time.monotonic(), []
     for fut in futures:
-        if fut.key not in running:
+        if running.get(fut.key) is None:
             continue
         addr, attempt = running[fut.key]
         if addr not in alive:
