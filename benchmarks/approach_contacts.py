@@ -12,7 +12,7 @@ simulates the action as `relaff act` does (diagrams/run_action.py: the station a
 ActionExecutor, the object's true pose as the belief) and, at every simulator step where a hand
 feels a force, lists each new pair of geometries in contact (hydroelastic or point contact) with
 the time, where (table frame, cm) and the force, then the executor's final status and how far
-each object moved (`relaff act`'s simulation of the same action).
+each object moved once the boxes settled (as `relaff act` reports it).
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ def main(argv=None) -> int:
     from pydrake.systems.framework import EventStatus
 
     import diagrams.run_action as run_action
-    from diagrams.station import StationScenario
+    from diagrams.station import StationScenario, object_poses_cm
     from relaff_drake.actions import parse_action
     from relaff_drake.frames import world_to_table_point
     from relaff_drake.scene import load_scene
@@ -124,15 +124,19 @@ def main(argv=None) -> int:
         return EventStatus.DidNothing()
 
     simulator.set_monitor(monitor)
+    plant_context = plant.GetMyContextFromRoot(root)
+    before = object_poses_cm(plant, plant_context, scene.ids)
     simulator.Initialize()
     simulator.AdvanceTo(args.max_time)
     print(f"\n{status.Eval(root)}")
-    # What the action did, as `relaff act` simulates it (to the end of the retreat, the boxes settled).
-    out = run_action.simulate_action(scene, action, check_reach=False)
+    # What the action did, as `relaff act` reports it: the boxes left to settle after the retreat.
+    simulator.clear_monitor()
+    simulator.AdvanceTo(root.get_time() + run_action.SETTLE_TIME_S)
+    after = object_poses_cm(plant, plant_context, scene.ids)
     print("\n| object | moved x, y (cm) | yaw before -> after (deg) |\n|---|---|---|")
     for oid in scene.ids:
-        (dx, dy), b, a = out.displacement(oid), out.before[oid], out.after[oid]
-        print(f"| {oid} | {dx:+.2f}, {dy:+.2f} | {b[2]:.1f} -> {a[2]:.1f} |")
+        (xb, yb, wb), (xa, ya, wa) = before[oid], after[oid]
+        print(f"| {oid} | {xa - xb:+.2f}, {ya - yb:+.2f} | {wb:.1f} -> {wa:.1f} |")
     return 0
 
 
