@@ -178,6 +178,12 @@ def _failure(scene_index: int, scene: Scene, options: EpisodeOptions, message: s
                        result=None, status=status, error=message)
 
 
+def _hung(scene_index: int, scene: Scene, options: EpisodeOptions, limit_s: float, worker_fate: str) -> dict:
+    """The record of an episode that never returned (stuck in native code) and what became of its worker."""
+    return _failure(scene_index, scene, options, f"the episode ran {limit_s:g} s without returning "
+                    f"(stuck in native code?); its {worker_fate}", "timeout")
+
+
 def prepare_run_dir(out_dir: Path, scenes: list[Scene], config: RunConfig, resume: bool,
                     retry_errors: bool = False) -> list[dict]:
     """Create or reopen a result folder; return the episodes already finished there.
@@ -326,8 +332,7 @@ def _run_pool(tasks, episode_fn, config, workers, progress, hard_grace_s=HARD_GR
                 if hung:
                     for f in hung:
                         i, scene, options = inflight.pop(f)
-                        progress.add(_failure(i, scene, options, f"the episode ran {limit:g} s without returning "
-                                              "(stuck in native code?); its worker was killed", "timeout"))
+                        progress.add(_hung(i, scene, options, limit, "worker was killed"))
                     pending.extendleft(reversed(list(inflight.values())))  # innocent: run again, no death
                     inflight.clear()
                     _kill_workers(pool)
@@ -439,9 +444,8 @@ def _run_dask(tasks, episode_fn, config, client, progress, hard_grace_s=HARD_GRA
                 fates = _restart(client, {a for _, a in stuck})
                 for fut, addr in stuck:
                     i, scene, options = futures.pop(fut)
-                    progress.add(_failure(i, scene, options, f"the episode did not return {hard_grace_s:g} s "
-                                          f"after its timeout of {config.timeout_s:g} s (stuck in native "
-                                          f"code?); its Dask worker {addr} {fates[addr]}", "timeout"))
+                    progress.add(_hung(i, scene, options, config.timeout_s + hard_grace_s,
+                                       f"Dask worker {addr} {fates[addr]}"))
             if not finished:
                 time.sleep(0.2)
     finally:
