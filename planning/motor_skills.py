@@ -324,6 +324,15 @@ KEPT_OFF = "the paddle would have come down on a neighbour: it was turned to kee
 # (Strokes given to plan(), as the action-noise fault's, are made as given.)
 FACE_SHIFTS_CM = (1.0, -1.0, 2.0, -2.0)
 SHIFTED_ALONG_FACE = "the pre-action pose was out of reach: the hand came down {:+g} cm along the object's face"
+# A tap's paddle can reach over a neighbour's corner where no turn keeps it off (KEPT_OFF's IK has no
+# solution): eval/idealised_belief.json's g2_n3_c07, o1 (a small prism turned 82 degrees by a
+# neighbour) tapped by the right arm with the big prism o2 1 cm beyond the paddle's far end, in two
+# of three physics runs; the force trigger stopped the approach on o2's corner and the episode
+# missed its goal by that tap. Then the tap tries FACE_SHIFTS_CM along the face as above, away from
+# the neighbours it would meet first, within a quarter of the face, each with the same ways down.
+SHIFTED_OFF_NEIGHBOUR = "the paddle would have come down on a neighbour: the hand came down {:+g} cm along the object's face"
+# Where nothing keeps off, the hand comes down as it would have, and the plan says so.
+NO_CLEAR_DESCENT = "the paddle may come down on a neighbour: no way down found that keeps off it"
 # The plane lies this much beyond the box's margin, so that IK's solutions on it (the cost pulls the
 # paddle there) count as clear of the box within the solver's tolerance.
 KEEP_OUT_SLACK_M = 0.002
@@ -663,8 +672,8 @@ class MotorSkills:
         # Pre-action pose first: if it is unreachable nothing moves. The wider gap an uncertain
         # belief asks for may start the hand beyond the arm's reach (the action spaces are mapped
         # for PRE_ACTION_GAP_CM): then the nominal gap is tried, and the plan says so.
-        if strokes is None:
-            gap_belief = belief
+        own_strokes, gap_belief, shift = strokes is None, belief, 0.0
+        if own_strokes:
             strokes = hand_strokes(action, belief)
             q_pre, failed = self._solve_starts(strokes, q_now)
             if failed is not None and belief.std_cm != (0.0, 0.0):
@@ -674,7 +683,6 @@ class MotorSkills:
                 if failed_nominal is None:
                     strokes, q_pre, failed = nominal, q_nominal, None
                     notes.append(NOMINAL_GAP)
-            shift = 0.0
             if failed is not None and action.kind == "tap":
                 face_cm = footprint_extent_cm(belief, (0.0, 1.0))
                 for shift in (s for s in FACE_SHIFTS_CM if abs(s) <= face_cm / 4):
@@ -708,41 +716,73 @@ class MotorSkills:
         # up as the arm reaches in the pre-action pose's posture branch, at most APPROACH_LIFT_M,
         # and APPROACH_BACK_M behind) and the climb (face free) towards TRANSIT_HEIGHT_M; from
         # q_now to the climb's top a move that keeps the paddles above the boxes (``_high_move``).
-        starts = {s.arm: s.start_W for s in strokes}
-
-        def descent_from(q_at: np.ndarray, back_m: float, planes: dict | None = None) -> Segment:
+        def descent_from(strokes, q_at: np.ndarray, back_m: float, planes: dict | None = None) -> Segment:
+            starts = {s.arm: s.start_W for s in strokes}
             above = {s.arm: s.start_W + np.array([0, 0, APPROACH_LIFT_M]) - s.direction_W * back_m
                      for s in strokes}
             return self._line(strokes, starts, above, q_at, DESCENT_S, "approach", guarded=True,
                               allow_short=True, behind=planes)[0]
 
-        def hits(knots, boxes) -> bool:
+        def hits(strokes, knots, boxes) -> bool:
             return any(self._hits(strokes, q, boxes) for q in knots)
 
         # The way there keeps off the neighbours too: keeping off the object only, the rise from
         # the descent's top swept through a neighbour in the physics evaluation of session 4.
         others = tuple(BoxObstacle.from_belief(n) for n in neighbours)
         avoid = (BoxObstacle.from_belief(belief),) + others
-        descent = descent_from(q_pre, APPROACH_BACK_M)
-        # Coming down from behind, the tilted paddle can brush the top of a neighbour on that side
-        # (3 taps of 271 actions in a physics evaluation of session 5, each stopped by the force
-        # trigger): then it comes straight down, where that clears them.
-        if hits(descent.knots, others):
-            straight = descent_from(q_pre, 0.0)
-            if not hits(straight.knots, others):
-                descent = straight
-            else:
-                # Else the paddle reaches over a neighbour at the pre-action pose or right above
-                # it: turn it to keep off (KEPT_OFF).
-                touched = [b for b in others if hits(straight.knots, (b,))]
-                planes = {s.arm: tuple(p for p in (keep_out_plane(s.start_W, b) for b in touched) if p is not None)
-                          for s in strokes}
-                q_kept, failed = self._solve_starts(strokes, q_now, planes)
-                if failed is None and not self._leans_past_face(strokes, q_kept, action, belief):
-                    kept = descent_from(q_kept, 0.0, planes)
-                    if not hits(kept.knots, others):
-                        q_pre, descent = q_kept, kept
-                        notes.append(KEPT_OFF)
+
+        def clear_descent(strokes, q_pre):
+            """(way, behind, touched): way = (q_pre, descent, note) of a way down onto the
+            pre-action pose that keeps off the neighbours, or None where none of these does;
+            behind the descent from behind; touched the neighbours coming straight down meets."""
+            behind = descent_from(strokes, q_pre, APPROACH_BACK_M)
+            if not hits(strokes, behind.knots, others):
+                return (q_pre, behind, None), behind, []
+            # Coming down from behind, the tilted paddle can brush the top of a neighbour on that
+            # side (3 taps of 271 actions in a physics evaluation of session 5, each stopped by the
+            # force trigger): then it comes straight down, where that clears them.
+            straight = descent_from(strokes, q_pre, 0.0)
+            if not hits(strokes, straight.knots, others):
+                return (q_pre, straight, None), behind, []
+            # Else the paddle reaches over a neighbour at the pre-action pose or right above it:
+            # turn it to keep off (KEPT_OFF).
+            touched = [b for b in others if hits(strokes, straight.knots, (b,))]
+            planes = {s.arm: tuple(p for p in (keep_out_plane(s.start_W, b) for b in touched) if p is not None)
+                      for s in strokes}
+            q_kept, failed = self._solve_starts(strokes, q_now, planes)
+            if failed is None and not self._leans_past_face(strokes, q_kept, action, belief):
+                kept = descent_from(strokes, q_kept, 0.0, planes)
+                if not hits(strokes, kept.knots, others):
+                    return (q_kept, kept, KEPT_OFF), behind, touched
+            return None, behind, touched
+
+        way, descent, touched = clear_descent(strokes, q_pre)
+        if way is None and own_strokes and action.kind == "tap" and shift == 0.0:
+            # Where no turn of the paddle keeps it off, a tap comes down along the face, away
+            # from the neighbours it would come down on first (SHIFTED_OFF_NEIGHBOUR).
+            touched_y = np.mean([world_to_table_xy(*b.centre_W[:2])[1] for b in touched])
+            away = -1.0 if touched_y > belief.y else 1.0
+            face_cm = footprint_extent_cm(belief, (0.0, 1.0))
+            for shift in sorted((s for s in FACE_SHIFTS_CM if abs(s) <= face_cm / 4),
+                                key=lambda s: (abs(s), s * away < 0)):
+                shifted = hand_strokes(action, gap_belief, face_shift_cm=shift)
+                q_shifted, failed = self._solve_starts(shifted, q_now)
+                if failed is not None or self._leans_past_face(shifted, q_shifted, action, belief):
+                    continue
+                way = clear_descent(shifted, q_shifted)[0]
+                if way is not None:
+                    strokes = shifted
+                    notes.append(SHIFTED_OFF_NEIGHBOUR.format(shift))
+                    break
+        if way is None:
+            # Nothing found keeps off: the hand comes down from behind as it would have, and the
+            # plan says so; the force trigger stops it where the paddle meets a neighbour hard.
+            notes.append(NO_CLEAR_DESCENT)
+        else:
+            q_pre, descent, note = way
+            if note is not None:
+                notes.append(note)
+        starts = {s.arm: s.start_W for s in strokes}
         top = self._up(strokes, descent.knots[-1], TRANSIT_HEIGHT_M)
         # Rising with the fingers kept from swinging towards the object, else (near the body the
         # folded arm cannot) any way that misses it: whichever gets the paddle higher.

@@ -10,6 +10,7 @@ pytest.importorskip("pydrake")
 from models import robot as R  # noqa: E402
 from planning import motor_skills as M  # noqa: E402
 from relaff_drake.actions import parse_action  # noqa: E402
+from relaff_drake.catalogue import CATALOGUE  # noqa: E402
 
 SPRISM = (4.0, 8.0, 8.0)
 
@@ -317,6 +318,40 @@ def test_a_tap_whose_pre_action_pose_is_just_out_of_reach_comes_down_along_the_f
     assert two.start_W - nominal.start_W == pytest.approx([0.0, 0.02, 0.0])
 
 
+def test_a_tap_paddle_that_no_turn_keeps_off_a_neighbour_comes_down_along_the_face(skills):
+    # The physics evaluations' g2_n3_c07 (eval/idealised_belief.json, seeds 0 and 1; and
+    # eval/idealised.json's): the small prism o1, turned 82 degrees by a neighbour, tapped by the
+    # right arm with the big prism o2's near corner 1 cm beyond the level paddle's far end. No turn
+    # of the paddle kept off o2 (KEPT_OFF's IK had no solution), the approach came down on o2's
+    # corner and the force trigger stopped it. The hand now comes down 1 cm along o1's face, away
+    # from o2, and the tap is made.
+    from diagrams.run_action import simulate_action
+    from relaff_drake.scene import parse_scene
+
+    action = parse_action("tap(o1,right,20)")
+    poses = {"o1": ("sprism_b", -7.34, 45.2, -81.7), "o2": ("bprism_b", -11.82, 55.84, -0.5),
+             "o3": ("bprism_b", -5.17, 56.91, -5.2)}
+    beliefs = {o: M.ObjectBelief(x, y, yaw, CATALOGUE[m].size_cm) for o, (m, x, y, yaw) in poses.items()}
+    plan = skills.plan(action, beliefs["o1"], skills.q_home, neighbours=[beliefs["o2"], beliefs["o3"]])
+    assert plan.notes == [M.SHIFTED_OFF_NEIGHBOUR.format(-1.0), M.KEPT_OFF]
+    o2_box = (M.BoxObstacle.from_belief(beliefs["o2"], margin_m=0.0),)
+    (nominal,) = M.hand_strokes(action, beliefs["o1"])
+    assert not any(skills._hits([nominal], q, o2_box) for q, _, _ in _samples(skills, plan.segments[0], "right", n=300))
+    start = skills.ik.contact_point_W("right", "tap", plan.segments[1].knots[0])
+    assert start - nominal.start_W == pytest.approx([0.0, -0.01, 0.0], abs=M.POSITION_TOL_M + 1e-4)  # -1 cm in y
+    scene = parse_scene({"objects": [{"id": o, "model": m, "x": x, "y": y, "yaw_deg": yaw}
+                                     for o, (m, x, y, yaw) in poses.items()]}, "s")
+    out = simulate_action(scene, action, check_reach=False)
+    assert out.status.stopped_by_force is None
+    assert 14.0 < out.displacement("o1")[0] < 20.0
+    assert np.hypot(*out.displacement("o2")) < 0.5
+    # Where no shift within a quarter of the face keeps off either, the hand comes down as before
+    # and the plan says so (a left tap with a big prism's near face 1.6 cm past the paddle's end).
+    o1 = M.ObjectBelief(12.9, 33.3, 0.0, (4.0, 9.0, 7.5), (0.25, 0.25))
+    o2 = M.ObjectBelief(19.6, 42.6, 0.0, (4.0, 16.0, 8.0), (0.25, 0.25))
+    assert skills.plan(parse_action("tap(o1,left,10)"), o1, skills.q_home, neighbours=[o2]).notes == [M.NO_CLEAR_DESCENT]
+
+
 def test_near_push_is_not_stopped_and_moves_its_object():
     from diagrams.run_action import simulate_action
     from relaff_drake.scene import parse_scene
@@ -362,7 +397,6 @@ def test_applicability_push_room_matches_the_descending_paddle(skills):
     import re
 
     from planning.domain import APPLICABILITY_DC
-    from relaff_drake.catalogue import CATALOGUE
     from relaff_drake.frames import world_to_table_point
 
     near, far = map(float, re.search(r"YS - DS / 2 < YO - DO / 2 - ([\d.]+), YS \+ DS / 2 > YO - DO / 2 - ([\d.]+)",
