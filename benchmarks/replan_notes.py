@@ -3,15 +3,20 @@
     .venv/bin/python benchmarks/replan_notes.py eval/physics_idealised_belief eval/physics ... [--workers 2]
 
 A change to planning/motor_skills.py can change only the actions whose plan it changes. For every
-action step of the `relaff eval` folders given, this plans the action again as the executor
-would (MotorSkills.plan from home, the arm's position before every action; the step's recorded
-belief of each object: its mean and standard deviations, the true yaw the record holds, 0 where
-the record predates the yaws) and compares the plan's notes (and whether it was refused) with
-the ones the run recorded for that action. It lists each step whose notes differ, with the episode's outcome, and counts per
-folder. The executor's own notes (force stops, action noise) are not the plan's and are left out;
-action-noise runs are skipped (their strokes are perturbed, and the plan makes them as given).
-The perceived yaw the run used is not recorded: a box turned a few degrees may differ, so this
-names the runs to run again, it does not replace running them.
+action step of the `relaff eval` folders given, this plans the action again as the executor would
+(MotorSkills.plan from home, the arm's position before every action; the step's recorded belief of
+each object: its mean and standard deviations and the yaw the executor acted on, the record's
+last_seen_yaw_deg where it has one; else the true yaw the record holds, 0 where it predates those
+too) and compares the plan's notes (and whether it was refused) with the ones the run
+recorded for that action. It lists each step whose notes differ, with the episode's outcome, and
+counts per folder. The executor's own notes (force stops, action noise) are not the plan's and are
+left out; action-noise runs are skipped (their strokes are perturbed, and the plan makes them as
+given).
+
+Where the perceived yaw is not recorded the replay can differ from the run (in g2_n3_c07 of
+eval/physics_idealised_belief the occluded o2 was perceived 5 degrees from its true yaw, which took
+the paddle clear of it in the belief), and the executor's IK starts from the arm's measured angles,
+not exactly home: this names the runs to run again, it does not replace running them.
 """
 
 from __future__ import annotations
@@ -30,6 +35,13 @@ def _recorded_notes(action: str, after: dict) -> list[str]:
     prefix = f"{action}: "
     return [n[len(prefix):] for n in after["belief"]["notes"]
             if n.startswith(prefix) and not any(e in n for e in EXECUTOR_NOTES)]
+
+
+def _yaw(o: dict, true_yaws: dict) -> float:
+    """The yaw the executor acted on where the record has it, else the true one, else 0."""
+    if o.get("last_seen_yaw_deg") is not None:
+        return float(o["last_seen_yaw_deg"])
+    return float(true_yaws.get(o["id"], 0.0))
 
 
 def folder_changes(folder: str, ignore: tuple[str, ...] = ()) -> tuple[str, int, list[tuple]]:
@@ -51,8 +63,8 @@ def folder_changes(folder: str, ignore: tuple[str, ...] = ()) -> tuple[str, int,
         for k, (step, after) in enumerate(zip(steps, steps[1:])):
             if not step.get("action"):
                 continue
-            yaws = step.get("truth_yaw_deg") or {}
-            beliefs = {o["id"]: ObjectBelief(o["x"], o["y"], float(yaws.get(o["id"], 0.0)),
+            true_yaws = step.get("truth_yaw_deg") or {}
+            beliefs = {o["id"]: ObjectBelief(o["x"], o["y"], _yaw(o, true_yaws),
                                              CATALOGUE[models[o["id"]]].size_cm, (o["std_x"], o["std_y"]))
                        for o in step["belief"]["objects"]}
             action = parse_action(step["action"])

@@ -90,6 +90,10 @@ class ObjectEstimate:
                 "seen_y": round(self.last_observation.y, 2) if self.seen else None,
                 "seen_sigma": round(self.last_observation.sigma_cm, 2) if self.seen else None,
                 "seen_flags": list(self.last_observation.flags) if self.seen else [],
+                # the yaw the executor acts on (planning/planner_system.object_belief): the last
+                # sighting's, seen in this snapshot or before; so that a record replays as it stood
+                "last_seen_yaw_deg": (None if self.last_observation is None or self.last_observation.yaw_deg is None
+                                      else round(self.last_observation.yaw_deg, 2)),
                 "effect_pvalue": None if self.effect_pvalue is None else round(self.effect_pvalue, 4)}
 
 

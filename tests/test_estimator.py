@@ -186,3 +186,16 @@ def test_after_an_action_a_sighting_pulls_the_belief_past_the_prediction_by_the_
     m, p = b.mean("o2")[0], b.objects["o2"].cov[0, 0]
     b0 = pf.update(b, None, [seen("o1", -19.7, 35, 0.25), seen("o2", m + 0.5, 60, 0.25)], rng)
     assert b0.mean("o2")[0] == pytest.approx(m + 0.5 * p / (p + 0.25**2), abs=0.05)
+
+
+def test_the_record_keeps_the_yaw_the_executor_acts_on():
+    # planning/planner_system.object_belief acts on the last sighting's yaw, seen in this snapshot
+    # or before; the record keeps it so that a step replays as it stood (benchmarks/replan_notes.py).
+    pf, b, rng = started([("o1", 0, 35), ("o2", 12, 60)], 2)
+    assert b.objects["o1"].to_dict()["last_seen_yaw_deg"] is None  # seen without a yaw
+    turned = ObservedObject("o1", "sprism", 10.3, 35, yaw_deg=12.345, sigma_cm=0.5)
+    b = pf.update(b, TAP, [turned, seen("o2", 12, 60)], rng)
+    assert b.objects["o1"].to_dict()["last_seen_yaw_deg"] == 12.35
+    b = pf.update(b, TAP, [ObservedObject.missing("o1"), seen("o2", 12, 60)], rng)
+    record = b.objects["o1"].to_dict()
+    assert record["seen"] is False and record["last_seen_yaw_deg"] == 12.35

@@ -130,6 +130,8 @@ def test_run_episode_with_stereo_perception_gives_a_valid_record():
         for o in step["belief"]["objects"]:
             tx, ty = step["truth"][o["id"]]
             assert o["seen"] and abs(o["seen_x"] - tx) < 2 and abs(o["seen_y"] - ty) < 2
+            # the yaw the executor acts on, kept for replays (a box's yaw is defined modulo 180)
+            assert abs((o["last_seen_yaw_deg"] - step["truth_yaw_deg"][o["id"]] + 90) % 180 - 90) < 5
 
 
 def test_motor_criterion_judges_true_effects_against_exploration():
