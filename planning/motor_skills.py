@@ -326,9 +326,9 @@ FACE_SHIFTS_CM = (1.0, -1.0, 2.0, -2.0)
 SHIFTED_ALONG_FACE = "the pre-action pose was out of reach: the hand came down {:+g} cm along the object's face"
 # A tap's paddle can reach over a neighbour's corner where no turn keeps it off (KEPT_OFF's IK has no
 # solution): eval/idealised_belief.json's g2_n3_c07, o1 (a small prism turned 82 degrees by a
-# neighbour) tapped by the right arm with the big prism o2 1 cm beyond the paddle's far end, in two
-# of three physics runs; the force trigger stopped the approach on o2's corner and the episode
-# missed its goal by that tap. Then the tap tries FACE_SHIFTS_CM along the face as above, away from
+# neighbour) tapped by the right arm, the level paddle's far end 0.9 cm past the near face of the
+# big prism o2 beside the hand; in two of three physics runs the force trigger stopped the approach
+# on o2's corner and the episode missed its goal by that tap. Then the tap tries FACE_SHIFTS_CM along the face as above, away from
 # the neighbours it would meet first, within a quarter of the face, each with the same ways down.
 SHIFTED_OFF_NEIGHBOUR = "the paddle would have come down on a neighbour: the hand came down {:+g} cm along the object's face"
 # Where nothing keeps off, the hand comes down as it would have, and the plan says so.

@@ -319,12 +319,13 @@ def test_a_tap_whose_pre_action_pose_is_just_out_of_reach_comes_down_along_the_f
 
 
 def test_a_tap_paddle_that_no_turn_keeps_off_a_neighbour_comes_down_along_the_face(skills):
-    # The physics evaluations' g2_n3_c07 (eval/idealised_belief.json, seeds 0 and 1; and
-    # eval/idealised.json's): the small prism o1, turned 82 degrees by a neighbour, tapped by the
-    # right arm with the big prism o2's near corner 1 cm beyond the level paddle's far end. No turn
-    # of the paddle kept off o2 (KEPT_OFF's IK had no solution), the approach came down on o2's
-    # corner and the force trigger stopped it. The hand now comes down 1 cm along o1's face, away
-    # from o2, and the tap is made.
+    # The physics evaluations' g2_n3_c07 (eval/idealised_belief.json, seeds 0 and 1, and
+    # eval/idealised.json's), on its true poses: the small prism o1, turned 82 degrees by a
+    # neighbour, tapped by the right arm, the level paddle's far end 0.9 cm past the near face of
+    # the big prism o2 beside the hand. No turn of the paddle keeps off o2 (KEPT_OFF's IK has no
+    # solution), and the hand came down on o2's corner. It now comes down 1 cm along o1's face, away
+    # from o2, and the tap is made. (In those runs the occluded o2 was perceived 5 degrees off its
+    # yaw, which took it clear of the paddle in the belief: they planned as before.)
     from diagrams.run_action import simulate_action
     from relaff_drake.scene import parse_scene
 
@@ -346,7 +347,7 @@ def test_a_tap_paddle_that_no_turn_keeps_off_a_neighbour_comes_down_along_the_fa
     assert 14.0 < out.displacement("o1")[0] < 20.0
     assert np.hypot(*out.displacement("o2")) < 0.5
     # Where no shift within a quarter of the face keeps off either, the hand comes down as before
-    # and the plan says so (a left tap with a big prism's near face 1.6 cm past the paddle's end).
+    # and the plan says so (a left tap whose paddle would reach 2.2 cm into the big prism beside it).
     o1 = M.ObjectBelief(12.9, 33.3, 0.0, (4.0, 9.0, 7.5), (0.25, 0.25))
     o2 = M.ObjectBelief(19.6, 42.6, 0.0, (4.0, 16.0, 8.0), (0.25, 0.25))
     assert skills.plan(parse_action("tap(o1,left,10)"), o1, skills.q_home, neighbours=[o2]).notes == [M.NO_CLEAR_DESCENT]
