@@ -5,8 +5,9 @@
 For each folder (its episodes.jsonl; notes as the AffordanceStateEstimator writes them):
 - episodes, successes, and how the failures stopped (budget, a wrong "goal", no applicable action);
 - the steps whose stroke never happened or was cut short: not executed (the executor's IK refused),
-  stopped by the force trigger on the approach, cut short by the arm's reach; and how many failed
-  and successful episodes had at least one approach stop;
+  stopped by the force trigger on the approach, cut short by the arm's reach, planned with no way
+  down that keeps off the neighbours (motor_skills.NO_CLEAR_DESCENT, noted since ab24c3b); and how
+  many failed and successful episodes had at least one approach stop;
 - the effects the model did not predict (the estimator's "did not predict" notes), of the object
   acted on and of the others, and of the others how many moved (> 1.5 cm in truth) while the model
   says a non-interacting object stays put;
@@ -34,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from diagrams.estimator_system import executed_note, force_stop_note, not_executed_note
-from planning.motor_skills import STROKE_CUT_SHORT
+from planning.motor_skills import NO_CLEAR_DESCENT, STROKE_CUT_SHORT
 from relaff_drake.actions import parse_action
 from relaff_drake.estimator import unpredicted_object
 
@@ -95,6 +96,7 @@ def analyse(folder: Path) -> Counter:
             c["stopped on the approach"] += stop
             stopped_episode |= stop
             c["cut short by reach"] += executed_note(action, STROKE_CUT_SHORT) in notes
+            c["planned with no clear way down"] += executed_note(action, NO_CLEAR_DESCENT) in notes
             on_main, others = unpredicted(before, after, main)
             c["unpredicted: the object acted on"] += on_main
             c["unpredicted: another object that moved"] += sum(others)
@@ -131,6 +133,7 @@ def beliefs(folder: Path) -> dict:
 
 ROWS = ["episodes", "success", "failed: budget", "failed: goal", "failed: no applicable action",
         "failed: objects not seen", "actions", "not executed", "stopped on the approach", "cut short by reach",
+        "planned with no clear way down",
         "failed episodes with an approach stop", "successful episodes with an approach stop",
         "unpredicted: the object acted on", "unpredicted: another object that moved",
         "unpredicted: another object, still", "failed episodes with a box turned",
