@@ -16,7 +16,8 @@ category from the ground truth (label images and the true silhouette, read only 
 and the table gives the table-plane centre error (median, 95th percentile, share within the paper's
 +-2 cm), the paper's triangulated-centroid error for comparison, shape accuracy (from the size
 alone, and after the box fit), the size error against the object's expected paper size, how often
-each category was flagged, and the time per frame of each stage.
+each category was flagged, the perceived yaw's error (which the executor acts on), and the time
+per frame of each stage.
 """
 
 from __future__ import annotations
@@ -153,6 +154,8 @@ def main(argv=None) -> int:
                    "sigma": seen.sigma_cm, "err": None, "dx": None, "dy": None, "centroid_err": None}
             if seen.x is not None:
                 rec.update(dx=seen.x - o.x, dy=seen.y - o.y, err=math.hypot(seen.x - o.x, seen.y - o.y))
+            if seen.yaw_deg is not None:  # a box's yaw is defined modulo 180 degrees
+                rec["yaw_err"] = abs((seen.yaw_deg - o.yaw_deg + 90.0) % 180.0 - 90.0)
             if o.id in result.centroid_W:
                 c = world_to_table_point(result.centroid_W[o.id])
                 rec["centroid_err"] = math.hypot(c[0] - o.x, c[1] - o.y)
@@ -184,6 +187,14 @@ def main(argv=None) -> int:
         print(f"| {cat} | {len(rs)} | {pct(errs, 50):.3f} | {pct(errs, 95):.3f} | {100 * within:.1f}% | "
               f"{dx:+.3f}, {dy:+.3f} | {pct(cen, 50):.2f} | {100 * shape_ok:.1f}% | {100 * flagged:.0f}% | "
               f"{100 * missing:.0f}% |")
+
+    # The executor acts on the perceived yaw (planning/planner_system.object_belief): how far off it is.
+    print("\n| objects | n with a yaw | yaw err median deg | p95 | max | beyond 3 deg |\n|---|---|---|---|---|---|")
+    for cat in ("clean", "occluded", "border"):
+        yaw_errs = [r["yaw_err"] for r in records if r["category"] == cat and r.get("yaw_err") is not None]
+        if yaw_errs:
+            print(f"| {cat} | {len(yaw_errs)} | {pct(yaw_errs, 50):.2f} | {pct(yaw_errs, 95):.2f} | "
+                  f"{max(yaw_errs):.1f} | {100 * np.mean([e > 3.0 for e in yaw_errs]):.1f}% |")
 
     clean = [r for r in records if r["category"] == "clean"]
     size_err = [r["size_seen"] - expected_size_cm(r["model"]) for r in clean if r["size_seen"] is not None]
