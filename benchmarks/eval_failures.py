@@ -12,7 +12,8 @@ For each folder (its episodes.jsonl; notes as the AffordanceStateEstimator write
   acted on and of the others, and of the others how many moved (> 1.5 cm in truth) while the model
   says a non-interacting object stays put;
 - where the records keep the true yaws (since session 11), how many failed and successful episodes
-  had a box turned more than TURNED_DEG from square at some decision;
+  had a box turned more than TURNED_DEG from square at some decision, and where they keep the
+  tilts (since session 13), how many had a box tipped over (leaning more than TIPPED_DEG);
 - with two folders or more, how many episodes of each took the same actions as in the first folder
   and ended the same way (success or not): a re-run of the same command at other code;
 - with --beliefs, how the estimator's beliefs sat: the median effective sample after an action by
@@ -62,6 +63,8 @@ def unpredicted(before: dict, after: dict, main: str) -> tuple[bool, list[bool]]
 # A box turned further than this from square (yaw 0 or 180) at a decision: the program's footprints
 # (transition.dc's footprint/3, at yaw 0) no longer describe it.
 TURNED_DEG = 20.0
+# A box leaning further than this from upright has tipped over (records keep the tilt since session 13).
+TIPPED_DEG = 30.0
 
 
 def turn_from_square_deg(yaw_deg: float) -> float:
@@ -84,6 +87,8 @@ def analyse(folder: Path) -> Counter:
             yaws = [y for st in steps for y in st.get("truth_yaw_deg", {}).values()]
             if any(turn_from_square_deg(y) > TURNED_DEG for y in yaws):
                 c["successful episodes with a box turned" if e["success"] else "failed episodes with a box turned"] += 1
+        if any(t > TIPPED_DEG for st in steps for t in st.get("truth_tilt_deg", {}).values()):
+            c["successful episodes with a box tipped over" if e["success"] else "failed episodes with a box tipped over"] += 1
         for before, after in zip(steps, steps[1:]):
             action = before.get("action")
             if not action:
@@ -137,7 +142,8 @@ ROWS = ["episodes", "success", "failed: budget", "failed: goal", "failed: no app
         "failed episodes with an approach stop", "successful episodes with an approach stop",
         "unpredicted: the object acted on", "unpredicted: another object that moved",
         "unpredicted: another object, still", "failed episodes with a box turned",
-        "successful episodes with a box turned"]
+        "successful episodes with a box turned", "failed episodes with a box tipped over",
+        "successful episodes with a box tipped over"]
 
 
 def main(argv=None) -> int:

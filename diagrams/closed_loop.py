@@ -388,7 +388,7 @@ def run_loop(scene: Scene, goal, options: LoopOptions = LoopOptions(), *, meshca
     from pydrake.systems.framework import EventStatus
 
     from diagrams.estimator_system import ObjectsNotSeen
-    from diagrams.station import finish_recording, object_poses_cm
+    from diagrams.station import finish_recording, object_poses_cm, object_tilts_deg
 
     if record_html is not None and meshcat is None:
         from pydrake.geometry import Meshcat
@@ -412,7 +412,8 @@ def run_loop(scene: Scene, goal, options: LoopOptions = LoopOptions(), *, meshca
     def monitor(context):
         belief = belief_port.Eval(context)
         if belief is not None and len(snapshots) <= belief.update_id:
-            snapshots.append({"truth": object_poses_cm(plant, plant_context, scene.ids), "belief": belief})
+            snapshots.append({"truth": object_poses_cm(plant, plant_context, scene.ids),
+                              "tilt": object_tilts_deg(plant, plant_context, scene.ids), "belief": belief})
         report = report_port.Eval(context)
         while seen_steps[0] < len(report.steps):
             if on_step is not None:
@@ -459,12 +460,15 @@ def run_loop(scene: Scene, goal, options: LoopOptions = LoopOptions(), *, meshca
 def _step_dict(step, snapshots) -> dict:
     """A step as JSON, with the true poses at the snapshot it was decided on (one decision per
     snapshot: step i was decided on snapshot i): centres under "truth", yaws under "truth_yaw_deg"
-    (so that a step can be replayed as it stood: benchmarks/approach_contacts.py --step)."""
+    (so that a step can be replayed as it stood: benchmarks/approach_contacts.py --step), and how
+    far each box leans from upright under "truth_tilt_deg" (a toppled box: the station's scenes
+    and the model's program know only upright ones)."""
     d = step.to_dict()
     if step.index < len(snapshots):
         truth = snapshots[step.index]["truth"]
         d["truth"] = {k: [round(v[0], 2), round(v[1], 2)] for k, v in truth.items()}
         d["truth_yaw_deg"] = {k: round(v[2], 1) for k, v in truth.items()}
+        d["truth_tilt_deg"] = {k: round(v, 1) for k, v in snapshots[step.index]["tilt"].items()}
     return d
 
 

@@ -168,6 +168,18 @@ def object_poses_cm(plant, plant_context, ids=None) -> dict[str, tuple[float, fl
     return out
 
 
+def object_tilts_deg(plant, plant_context, ids) -> dict[str, float]:
+    """How far each object's box leans from upright {id: degrees}: the angle between its body's z
+    axis and world Z (0 standing, about 90 on its side). The table-frame poses hold no tilt
+    (object_poses_cm); a toppled box there still gets a centre and a yaw."""
+    out = {}
+    for oid in ids:
+        body = plant.GetBodyByName("body", plant.GetModelInstanceByName(oid))
+        z = plant.EvalBodyPoseInWorld(plant_context, body).rotation().matrix()[2, 2]
+        out[oid] = float(np.degrees(np.arccos(np.clip(z, -1.0, 1.0))))
+    return out
+
+
 def table_pose_cm(X_WB) -> tuple[float, float, float]:
     """A body's world pose (RigidTransform) as its table-frame (x_cm, y_cm, yaw_deg)."""
     x, y = world_to_table_xy(*X_WB.translation()[:2])

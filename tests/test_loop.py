@@ -39,6 +39,9 @@ def test_closed_loop_reaches_goal_1_on_two_objects():
     # The true yaws are recorded beside the centres, so that a step can be replayed as it stood.
     assert steps[0]["truth_yaw_deg"] == {"o1": 0.0, "o2": 0.0}
     assert all(s["truth_yaw_deg"].keys() == s["truth"].keys() for s in steps)
+    # and how far each box leans from upright: these stay standing
+    assert all(s["truth_tilt_deg"].keys() == s["truth"].keys() for s in steps)
+    assert all(t < 3.0 for s in steps for t in s["truth_tilt_deg"].values())
     # The objects really ended near each other (the harness's truth).
     (x1, y1, _), (x2, y2, _) = r.final["o1"], r.final["o2"]
     assert (x1 - x2) ** 2 + (y1 - y2) ** 2 < 100

@@ -8,7 +8,8 @@ import pytest
 pytest.importorskip("pydrake")
 
 from diagrams.run_action import simulate_action  # noqa: E402
-from diagrams.station import MakeStation, StationScenario, home_positions, object_poses_cm  # noqa: E402
+from diagrams.station import (MakeStation, StationScenario, home_positions, object_poses_cm,  # noqa: E402
+                              object_tilts_deg)
 from relaff_drake.actions import parse_action  # noqa: E402
 from relaff_drake.cli import main  # noqa: E402
 from relaff_drake.scene import parse_scene  # noqa: E402
@@ -35,6 +36,14 @@ def test_station_ports_are_named_instance_signal():
     plant = station.GetSubsystemByName("plant")
     ctx = plant.GetMyContextFromRoot(station.CreateDefaultContext())
     assert object_poses_cm(plant, ctx) == {"o1": pytest.approx((0.0, 40.0, 0.0), abs=1e-9)}
+    # standing, then on its side: the tilt is the body's z axis from world Z
+    assert object_tilts_deg(plant, ctx, ["o1"]) == {"o1": pytest.approx(0.0, abs=1e-9)}
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    body = plant.GetBodyByName("body", plant.GetModelInstanceByName("o1"))
+    X = plant.EvalBodyPoseInWorld(ctx, body)
+    plant.SetFreeBodyPose(ctx, body, RigidTransform(RollPitchYaw(np.pi / 2, 0.0, 0.3), X.translation()))
+    assert object_tilts_deg(plant, ctx, ["o1"]) == {"o1": pytest.approx(90.0)}
 
 
 def test_resting_objects_stay_within_2mm_over_5s():
