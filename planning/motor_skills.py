@@ -328,8 +328,8 @@ SHIFTED_ALONG_FACE = "the pre-action pose was out of reach: the hand came down {
 # solution): eval/idealised_belief.json's g2_n3_c07 on its true poses, o1 (a small prism turned 82
 # degrees by a neighbour) tapped by the right arm, the level paddle's far end 0.9 cm past the near
 # face of the big prism o2 beside the hand. (In two of three physics runs the force trigger stopped
-# that approach on o2's corner; there the occluded o2 was perceived 5 degrees off its yaw, which in
-# the belief put it clear of the paddle.) Then the tap tries FACE_SHIFTS_CM along the face as above,
+# that approach on o2's corner; there o2 had toppled, and perceived 5 degrees off its yaw it lay
+# clear of the paddle in the belief.) Then the tap tries FACE_SHIFTS_CM along the face as above,
 # away from the neighbours it would meet first, within a quarter of the face, each with the same
 # ways down.
 SHIFTED_OFF_NEIGHBOUR = "the paddle would have come down on a neighbour: the hand came down {:+g} cm along the object's face"

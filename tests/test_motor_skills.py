@@ -324,8 +324,8 @@ def test_a_tap_paddle_that_no_turn_keeps_off_a_neighbour_comes_down_along_the_fa
     # neighbour, tapped by the right arm, the level paddle's far end 0.9 cm past the near face of
     # the big prism o2 beside the hand. No turn of the paddle keeps off o2 (KEPT_OFF's IK has no
     # solution), and the hand came down on o2's corner. It now comes down 1 cm along o1's face, away
-    # from o2, and the tap is made. (In those runs the occluded o2 was perceived 5 degrees off its
-    # yaw, which took it clear of the paddle in the belief: they planned as before.)
+    # from o2, and the tap is made. (In those runs o2 had toppled, and perceived 5 degrees off its
+    # yaw it lay clear of the paddle in the belief: they planned as before.)
     from diagrams.run_action import simulate_action
     from relaff_drake.scene import parse_scene
 
