@@ -187,6 +187,13 @@ def landmark_cm(action_dir: tuple[float, float], belief: ObjectBelief) -> np.nda
     return c + u * back
 
 
+def face_shifts_cm(belief: ObjectBelief, first: float = 1.0) -> list[float]:
+    """The FACE_SHIFTS_CM a tap may make along the face it strikes (table y): those within a quarter
+    of the face's extent, smallest first, at each size the one of ``first``'s sign before the other."""
+    face_cm = footprint_extent_cm(belief, (0.0, 1.0))
+    return sorted((s for s in FACE_SHIFTS_CM if abs(s) <= face_cm / 4), key=lambda s: (abs(s), s * first < 0))
+
+
 def footprint_extent_cm(belief: ObjectBelief, axis: tuple[float, float]) -> float:
     corners = footprint_corners(belief.x, belief.y, belief.size_cm[0], belief.size_cm[1], belief.yaw_deg)
     proj = corners @ np.array(axis, dtype=float)
@@ -686,8 +693,7 @@ class MotorSkills:
                     strokes, q_pre, failed = nominal, q_nominal, None
                     notes.append(NOMINAL_GAP)
             if failed is not None and action.kind == "tap":
-                face_cm = footprint_extent_cm(belief, (0.0, 1.0))
-                for shift in (s for s in FACE_SHIFTS_CM if abs(s) <= face_cm / 4):
+                for shift in face_shifts_cm(belief):
                     shifted = hand_strokes(action, gap_belief, face_shift_cm=shift)
                     q_shifted, failed_shifted = self._solve_starts(shifted, q_now)
                     if failed_shifted is None:
@@ -763,18 +769,15 @@ class MotorSkills:
             # Where no turn of the paddle keeps it off, a tap comes down along the face, away
             # from the neighbours it would come down on first (SHIFTED_OFF_NEIGHBOUR).
             touched_y = np.mean([world_to_table_xy(*b.centre_W[:2])[1] for b in touched])
-            away = -1.0 if touched_y > belief.y else 1.0
-            face_cm = footprint_extent_cm(belief, (0.0, 1.0))
-            for shift in sorted((s for s in FACE_SHIFTS_CM if abs(s) <= face_cm / 4),
-                                key=lambda s: (abs(s), s * away < 0)):
-                shifted = hand_strokes(action, gap_belief, face_shift_cm=shift)
-                q_shifted, failed = self._solve_starts(shifted, q_now)
-                if failed is not None or self._leans_past_face(shifted, q_shifted, action, belief):
+            for off in face_shifts_cm(belief, first=-1.0 if touched_y > belief.y else 1.0):
+                shifted = hand_strokes(action, gap_belief, face_shift_cm=off)
+                q_shifted, failed_shifted = self._solve_starts(shifted, q_now)
+                if failed_shifted is not None or self._leans_past_face(shifted, q_shifted, action, belief):
                     continue
                 way = clear_descent(shifted, q_shifted)[0]
                 if way is not None:
                     strokes = shifted
-                    notes.append(SHIFTED_OFF_NEIGHBOUR.format(shift))
+                    notes.append(SHIFTED_OFF_NEIGHBOUR.format(off))
                     break
         if way is None:
             # Nothing found keeps off: the hand comes down from behind as it would have, and the
