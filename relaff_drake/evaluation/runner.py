@@ -481,7 +481,10 @@ def _stuck(client, futures, token, started, limit_s):
 
 def _restart(client, addresses) -> dict[str, str]:
     """Restart each worker once; what became of each, for the episode's record."""
-    alive = set(client.scheduler_info(n_workers=-1)["workers"]) if addresses else set()
+    try:
+        alive = set(client.scheduler_info(n_workers=-1)["workers"]) if addresses else set()
+    except OSError:  # the scheduler out of reach a moment: try each, restart_workers says what came of it
+        alive = set(addresses)
     fates = {}
     for addr in addresses:
         if addr not in alive:
