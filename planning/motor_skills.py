@@ -94,6 +94,13 @@ MAX_KNOT_JUMP_RAD = 0.5
 POSITION_TOL_M = 0.002
 NORMAL_CONE_DEG = 30.0
 NORMAL_SIDEWAYS_DEG = 5.0
+# A tap's face tilted downwards (its normal below the horizontal) meets the box with its upper edge,
+# near the top of the 8 cm slab, and tips it over its leading bottom edge: in a probe (tap 20 cm of a
+# lone big prism at 16 cells of the right arm's action space) the three that tipped were struck with
+# the normal 26 degrees down, the others with it within 6. So a tap's IK first asks for the normal
+# at most this far below the horizontal (a level face, or one whose lower edge leads), and only where
+# no such posture exists takes the whole cone: the action space stays the same.
+TAP_MAX_DOWN_TILT_DEG = 5.0
 # The finger axis's angle from straight down (deg) in each mode, tried in this order: "down" first,
 # as a hanging paddle covers 2 x 6 cm of table and a level one 2 x 14 cm (less likely to land on a
 # neighbour).
@@ -446,20 +453,22 @@ class ArmIK:
         from pydrake.solvers import Solve
 
         modes = [None] if d_W is None else ([finger_mode] if finger_mode else list(FINGER_MODES))
+        tilts = [TAP_MAX_DOWN_TILT_DEG, None] if (d_W is not None and kind == "tap") else [None]
         mine = self.arm_index[arm]
-        for mode in modes:
-            prog, q = self._program(arm, kind, p_WC, d_W, q_seed, mode, behind)
-            for attempt in range(1 + restarts):
-                guess = np.array(q_seed, dtype=float)
-                if attempt > 0:
-                    guess[mine] = self.rng.uniform(self.lower[mine], self.upper[mine])
-                prog.SetInitialGuess(q, guess)
-                result = Solve(prog)
-                if result.is_success():
-                    return result.GetSolution(q)
+        for max_down_tilt_deg in tilts:
+            for mode in modes:
+                prog, q = self._program(arm, kind, p_WC, d_W, q_seed, mode, behind, max_down_tilt_deg)
+                for attempt in range(1 + restarts):
+                    guess = np.array(q_seed, dtype=float)
+                    if attempt > 0:
+                        guess[mine] = self.rng.uniform(self.lower[mine], self.upper[mine])
+                    prog.SetInitialGuess(q, guess)
+                    result = Solve(prog)
+                    if result.is_success():
+                        return result.GetSolution(q)
         return None
 
-    def _program(self, arm, kind, p_WC, d_W, q_seed, mode, behind=()):
+    def _program(self, arm, kind, p_WC, d_W, q_seed, mode, behind=(), max_down_tilt_deg=None):
         from pydrake.math import RigidTransform, RotationMatrix
         from pydrake.multibody.inverse_kinematics import InverseKinematics
 
@@ -478,6 +487,9 @@ class ArmIK:
                                                 math.radians(90 + NORMAL_SIDEWAYS_DEG))
             ik.AddAngleBetweenVectorsConstraint(W, np.array([0.0, 0.0, -1.0]), H, R.FINGER_AXIS_H,
                                                 *np.radians(FINGER_MODES[mode]))
+            if max_down_tilt_deg is not None:  # the face's normal at least 90 - tilt from straight down
+                ik.AddAngleBetweenVectorsConstraint(W, np.array([0.0, 0.0, -1.0]), H, n_H,
+                                                    math.radians(90 - max_down_tilt_deg), math.pi)
         # Every corner of the paddle clear of the table top.
         for corner in PADDLE_CORNERS_H:
             ik.AddPositionConstraint(H, corner, W, np.array([-np.inf, -np.inf, TABLE_CLEARANCE_M]),

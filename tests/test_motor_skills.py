@@ -127,6 +127,22 @@ def test_plan_has_the_four_phases_and_a_straight_stroke(skills):
     np.testing.assert_allclose(traj.EvalDerivative(traj.end_time(), 1).ravel(), 0, atol=1e-9)
 
 
+def test_a_tap_strikes_with_its_face_level_or_lower_edge_first(skills):
+    # A big prism far out mid-table (table (-14, 50) cm), where the first posture IK found for the
+    # right arm's 20 cm tap had the palm's normal 26 degrees down: its upper edge struck the top of
+    # the 8 cm slab and tipped it over. Now every knot of the stroke keeps the normal within
+    # 5 degrees (TAP_MAX_DOWN_TILT_DEG) of the horizontal (tilted up is allowed: the lower edge leads).
+    b = M.ObjectBelief(-14.0, 50.0, 0.0, CATALOGUE["bprism_b"].size_cm)
+    plan = skills.plan(parse_action("tap(o1,right,20)"), b, skills.q_home)
+    stroke = next(s for s in plan.segments if s.name == "stroke")
+    ik = skills.ik
+    for q in stroke.knots:
+        ik.plant.SetPositions(ik.context, q)
+        Rm = ik.plant.CalcRelativeTransform(ik.context, ik.plant.world_frame(), ik.hand_frame["right"]).rotation().matrix()
+        n = Rm @ R.contact_normal_H("right", "tap")
+        assert n[2] >= -math.sin(math.radians(5.5)), n
+
+
 def test_plan_refuses_an_unreachable_object(skills):
     b = M.ObjectBelief(40.0, 70.0, 0.0, SPRISM)  # far left corner, the right arm
     with pytest.raises(M.ActionUnreachable, match="right arm"):
@@ -245,10 +261,11 @@ def test_the_way_to_the_pre_action_pose_keeps_off_the_neighbours(skills):
 
 def test_a_tap_comes_straight_down_where_coming_from_behind_would_brush_a_neighbour(skills):
     # The physics evaluation's g2_n6_c06: tapping o5 with the right arm, the paddle coming down from
-    # 3 cm behind the pre-action pose brushed the top of o4, 7.4 cm off o5's face on that side.
+    # 3 cm behind the pre-action pose brushed the top of o4, 7.4 cm off o5's face on that side. Since
+    # a tap's face is kept level (TAP_MAX_DOWN_TILT_DEG) that o4 is clear; 1.5 cm nearer it is not.
     action = parse_action("tap(o5,right,10)")
     o5 = M.ObjectBelief(-16.6, 34.9, 0.0, (4.0, 9.0, 7.5))
-    o4 = M.ObjectBelief(-28.0, 35.9, 0.0, (4.0, 14.5, 9.0))
+    o4 = M.ObjectBelief(-26.5, 35.9, 0.0, (4.0, 14.5, 9.0))
     (stroke,) = M.hand_strokes(action, o5)
     o4_box = (M.BoxObstacle.from_belief(o4, margin_m=0.0),)
 
@@ -278,12 +295,13 @@ def test_a_tap_paddle_that_would_come_down_on_a_neighbour_is_turned_to_keep_off_
     # robot's right with the left arm, the level paddle's far end reached over the near corner of
     # the big prism o2 beside the hand, straight down as from behind, and the force trigger stopped
     # the approach on o2's top edge. The paddle is now kept behind o2's near face and the tap is made.
+    # (With a tap's face kept level, TAP_MAX_DOWN_TILT_DEG, that o2 is clear; 0.5 cm nearer it is not.)
     from diagrams.run_action import simulate_action
     from relaff_drake.scene import parse_scene
 
     action = parse_action("tap(o1,left,10)")
     o1 = M.ObjectBelief(12.9, 33.3, 0.0, (4.0, 9.0, 7.5), (0.25, 0.25))
-    o2 = M.ObjectBelief(19.6, 45.61, 0.0, (4.0, 16.0, 8.0), (0.25, 0.25))
+    o2 = M.ObjectBelief(19.6, 45.11, 0.0, (4.0, 16.0, 8.0), (0.25, 0.25))
     (stroke,) = M.hand_strokes(action, o1)
     o2_box = (M.BoxObstacle.from_belief(o2, margin_m=0.0),)
     plan = skills.plan(action, o1, skills.q_home, neighbours=[o2])
@@ -292,7 +310,7 @@ def test_a_tap_paddle_that_would_come_down_on_a_neighbour_is_turned_to_keep_off_
     start = skills.ik.contact_point_W("left", "tap", plan.segments[1].knots[0])
     assert np.abs(start - stroke.start_W).max() < M.POSITION_TOL_M + 1e-4  # the same pre-action pose
     scene = parse_scene({"objects": [{"id": "o1", "model": "sprism_b", "x": 12.9, "y": 33.3},
-                                     {"id": "o2", "model": "bprism_b", "x": 19.6, "y": 45.61}]}, "s")
+                                     {"id": "o2", "model": "bprism_b", "x": 19.6, "y": 45.11}]}, "s")
     out = simulate_action(scene, action)
     assert out.status.stopped_by_force is None  # was "approach"
     assert -10.0 < out.displacement("o1")[0] < -6.0
