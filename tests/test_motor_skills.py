@@ -143,6 +143,18 @@ def test_a_tap_strikes_with_its_face_level_or_lower_edge_first(skills):
         assert n[2] >= -math.sin(math.radians(5.5)), n
 
 
+def test_a_20cm_tap_of_a_big_prism_far_out_leaves_it_upright():
+    # The same cell in physics: struck with the palm 26 degrees down the box was tipped onto its
+    # side (its centre 2 cm high) and slid 21 cm; struck level it stays upright and slides 17 cm.
+    from diagrams.run_action import simulate_action
+    from relaff_drake.scene import parse_scene
+
+    scene = parse_scene({"objects": [{"id": "o1", "model": "bprism_b", "x": -14.0, "y": 50.0}]}, "s")
+    out = simulate_action(scene, parse_action("tap(o1,right,20)"))
+    assert out.heights_cm["o1"] == pytest.approx(4.0, abs=0.3)
+    assert 15.0 < out.displacement("o1")[0] < 19.0
+
+
 def test_plan_refuses_an_unreachable_object(skills):
     b = M.ObjectBelief(40.0, 70.0, 0.0, SPRISM)  # far left corner, the right arm
     with pytest.raises(M.ActionUnreachable, match="right arm"):
