@@ -95,11 +95,12 @@ POSITION_TOL_M = 0.002
 NORMAL_CONE_DEG = 30.0
 NORMAL_SIDEWAYS_DEG = 5.0
 # A tap's face tilted downwards (its normal below the horizontal) meets the box with its upper edge,
-# near the top of the 8 cm slab, and tips it over its leading bottom edge: in a probe (tap 20 cm of a
-# lone big prism at 16 cells of the right arm's action space) the three that tipped were struck with
-# the normal 26 degrees down, the others with it within 6. So a tap's IK first asks for the normal
-# at most this far below the horizontal (a level face, or one whose lower edge leads), and only where
-# no such posture exists takes the whole cone: the action space stays the same.
+# near the top of the 8 cm slab, and tips it over its leading bottom edge: a 20 cm tap of a lone big
+# prism tipped it at 3 of 16 cells of the right arm's action space, at one of them struck with the
+# normal 26 degrees down (at an upright one, 6). So a tap's IK first asks for the normal at most
+# this far below the horizontal (a level face, or one whose lower edge leads), and only where no
+# such posture exists takes the whole cone: the action space stays the same. With it none of 48
+# taps tipped a box (benchmarks/tap_tipping.py).
 TAP_MAX_DOWN_TILT_DEG = 5.0
 # The finger axis's angle from straight down (deg) in each mode, tried in this order: "down" first,
 # as a hanging paddle covers 2 x 6 cm of table and a level one 2 x 14 cm (less likely to land on a
