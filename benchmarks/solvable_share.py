@@ -7,7 +7,8 @@ For every scene of the list, the open-loop search of `--solvable` (relaff_drake/
 load_solvable, the same samples and per-scene seed) on the shipped affordance program, with the
 robot's action spaces, for a plan of at most --max-actions actions that reaches the goal with
 probability >= each threshold. Prints, per goal and number of objects, how many scenes pass each
-threshold, the scenes that pass none, and, for each `relaff eval` result folder of --results, the
+threshold, the scenes of each lower band and those that pass none by name (to run again with
+`bench_search_variants.py --names`), and, for each `relaff eval` result folder of --results, the
 episodes that reached the goal among the scenes of each band (passing the highest threshold; the
 next one but not that; ...; none). Run on a list made without --solvable (e.g. `relaff scenes ...
 --reachable`), it says how many of the scenes a person could set are ones the robot has a sure plan
@@ -73,6 +74,9 @@ def main(argv=None) -> int:
     print("| all | | " + " | ".join(f"{sum(band[s.name] <= i for s in scenes)}/{len(scenes)}"
                                   for i in range(len(thresholds))) + " |")
     print("\npassing none: " + (", ".join(n for n, b in band.items() if b == len(thresholds)) or "-"))
+    for t_index in range(1, len(thresholds)):  # the scenes of each lower band, to run again by name
+        print(f"passing p >= {thresholds[t_index]:g} but not {thresholds[t_index - 1]:g}: "
+              + (",".join(n for n, b in band.items() if b == t_index) or "-"))
     if args.results:
         names = [f"p >= {thresholds[0]:g}"] + [f"{lo:g} <= p < {hi:g}" for hi, lo in zip(thresholds, thresholds[1:])]
         names.append(f"p < {thresholds[-1]:g}")

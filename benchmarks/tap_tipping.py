@@ -1,7 +1,7 @@
 """Does a tap tip the box it strikes over? Lone boxes tapped in physics across an arm's action space.
 
     .venv/bin/python benchmarks/tap_tipping.py [--cells 16] [--seed 0] [--workers 1]
-        [--cases bprism_b:tap(o1,right,20) ...] [--at X,Y ...] [--max-down-tilt-deg 5 90]
+        [--cases bprism_b:tap(o1,right,20) ...] [--at=X,Y ...] [--max-down-tilt-deg 5 90]
 
 For each case (a catalogue model and a tap of o1), ``--cells`` cells of the arm's action space for
 that action (the reachability maps, table cm, on a 4 cm grid) are drawn with ``--seed``; a lone
@@ -114,7 +114,9 @@ def main(argv=None) -> int:
     ap.add_argument("--cells", type=int, default=16)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=1)
-    ap.add_argument("--at", nargs="+", metavar="X,Y", help="these cells (table cm) instead of --cells drawn ones")
+    ap.add_argument("--at", action="append", metavar="X,Y",
+                    help="a cell (table cm) instead of --cells drawn ones; repeat for more; --at=-6.2,51.8 "
+                         "for a negative x")
     ap.add_argument("--max-down-tilt-deg", type=float, nargs="+", default=[5.0, 90.0])
     a = ap.parse_args(argv)
     try:
