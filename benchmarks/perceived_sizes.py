@@ -10,9 +10,8 @@ perception once (perception.pipeline.StereoPerceiver, as `relaff perceive`), and
 of objects: how often the shape was right, the sightings whose table-plane centre or paper size
 (perception/size_shape.py, against perception.pipeline.expected_size_cm of the true model, as
 diagrams/closed_loop.py judges it) is more than 2 cm off, and the median size error and its 5-95%
-range. An episode makes several
-sightings of every object (one per snapshot), so a per-sighting miss rate q leaves roughly
-(1 - q) ** sightings of episodes within the criterion.
+range. An episode makes several sightings of every object (one per snapshot), so a per-sighting
+miss rate q leaves roughly (1 - q) ** sightings of episodes within the criterion.
 """
 
 from __future__ import annotations
@@ -43,8 +42,8 @@ def sightings(scene, use_station: bool) -> list[dict]:
         if seen.x is None:  # not seen: the criterion judges only what was perceived
             continue
         size_err = None if seen.size_cm is None else seen.size_cm - expected_size_cm(o.model)
-        out.append({"shape_right": seen.shape == o.shape, "centre_err": max(abs(seen.x - o.x), abs(seen.y - o.y)),
-                    "size_err": size_err, "occluded": "occluded" in seen.flags})
+        out.append({"shape_right": seen.shape == o.shape, "size_err": size_err,
+                    "centre_err": max(abs(seen.x - o.x), abs(seen.y - o.y)), "occluded": "occluded" in seen.flags})
     return out
 
 
@@ -73,7 +72,8 @@ def main(argv=None) -> int:
         occ = [r for r in sized if r["occluded"]]
         pct = lambda k, m: f"{100 * k / m:.1f}%" if m else "-"  # noqa: E731
         print(f"| {n} | {len(chosen)} | {len(rows)} | {pct(sum(r['occluded'] for r in rows), len(rows))} | "
-              f"{pct(sum(r['shape_right'] for r in rows), len(rows))} | {pct(sum(r['centre_err'] > tol for r in rows), len(rows))} | "
+              f"{pct(sum(r['shape_right'] for r in rows), len(rows))} | "
+              f"{pct(sum(r['centre_err'] > tol for r in rows), len(rows))} | "
               f"{pct(int(np.sum(np.abs(errs) > tol)), len(sized))} | "
               f"{pct(sum(abs(r['size_err']) > tol for r in occ), len(occ))} | "
               f"{statistics.median(errs):+.2f} | {np.percentile(errs, 5):+.1f} .. {np.percentile(errs, 95):+.1f} |")

@@ -138,7 +138,8 @@ def main(argv=None) -> int:
 
     print(f"{len(jobs)} taps, {len(at) or a.cells} cells a case, seed {a.seed}, {a.workers} worker(s), {wall:.0f} s\n")
     print("| box | action | TAP_MAX_DOWN_TILT_DEG | cells | refused | force stops | tipped | travel median (cm) "
-          "| travel min-max (cm) | normal below, max (deg) | normal above, max (deg) | taps past the limit | IK s a tap, median (max) |")
+          "| travel min-max (cm) | normal below, max (deg) | normal above, max (deg) | taps past the limit "
+          "| IK s a tap, median (max) |")
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for case in a.cases:
         model, _, action_text = case.partition(":")
@@ -151,9 +152,9 @@ def main(argv=None) -> int:
             posed = [r for r in made if r["tilt_down_deg"] is not None]
             down = f"{max(r['tilt_down_deg'] for r in posed):.0f}" if posed else "-"
             up = f"{max(r['tilt_up_deg'] for r in posed):.0f}" if posed else "-"
-            # 0.5 degrees: the solver meets an angle bound to about that
             ik_s = [r["ik_s"] for r in made]
             ik = f"{statistics.median(ik_s):.2f} ({max(ik_s):.2f})" if made else "-"
+            # 0.5 degrees: the solver meets an angle bound to about that
             past = sum(1 for r in posed if r["tilt_down_deg"] > tilt + 0.5)
             print(f"| {model} | {action_text} | {tilt:g} | {len(rs)} | {len(rs) - len(made)} | "
                   f"{sum(1 for r in made if r['stopped'])} | {sum(1 for r in made if r['tipped'])} | {median} | "
