@@ -65,9 +65,7 @@ def face_tilt_deg(ik, arm: str, kind: str, q) -> float:
 
     from models import robot as R
 
-    ik.plant.SetPositions(ik.context, q)
-    X_WH = ik.plant.CalcRelativeTransform(ik.context, ik.plant.world_frame(), ik.hand_frame[arm])
-    n_W = X_WH.rotation().matrix() @ R.contact_normal_H(arm, kind)
+    n_W = ik.hand_pose_W(arm, q).rotation().matrix() @ R.contact_normal_H(arm, kind)
     return math.degrees(math.asin(max(-1.0, min(1.0, -n_W[2]))))
 
 

@@ -96,11 +96,11 @@ NORMAL_CONE_DEG = 30.0
 NORMAL_SIDEWAYS_DEG = 5.0
 # A tap's face tilted downwards (its normal below the horizontal) meets the box with its upper edge,
 # near the top of the 8 cm slab, and tips it over its leading bottom edge: a 20 cm tap of a lone big
-# prism tipped it at 3 of 16 cells of the right arm's action space, at one of them struck with the
-# normal 26 degrees down (at an upright one, 6). So a tap's IK first asks for the normal at most
-# this far below the horizontal (a level face, or one whose lower edge leads), and only where no
-# such posture exists takes the whole cone: the action space stays the same. With it none of 48
-# taps tipped a box (benchmarks/tap_tipping.py).
+# prism tipped it at 3 of 16 cells of either arm's action space. So a tap's IK first asks for the
+# normal at most this far below the horizontal (a level face, or one whose lower edge leads), and
+# only where no such posture exists takes the whole cone: the action space stays the same. With it
+# none of 64 taps tipped a box (benchmarks/tap_tipping.py, which prints each tap's normal). At the
+# cells where IK falls back (2-3 in 16, e.g. the far reach) a tap can still tip one.
 TAP_MAX_DOWN_TILT_DEG = 5.0
 # The finger axis's angle from straight down (deg) in each mode, tried in this order: "down" first,
 # as a hanging paddle covers 2 x 6 cm of table and a level one 2 x 14 cm (less likely to land on a
@@ -506,18 +506,19 @@ class ArmIK:
         prog.AddQuadraticErrorCost(np.eye(len(q)), q_seed, q)
         return prog, q
 
+    def hand_pose_W(self, arm: str, q: np.ndarray):
+        """Forward kinematics: the pose X_WH of ``arm``'s hand frame at q (a RigidTransform, world, m)."""
+        self.plant.SetPositions(self.context, q)
+        return self.plant.CalcRelativeTransform(self.context, self.plant.world_frame(), self.hand_frame[arm])
+
     def finger_mode(self, arm: str, q: np.ndarray) -> str:
         """Which FINGER_MODES posture ``arm`` is in at q ("down" or "level")."""
-        self.plant.SetPositions(self.context, q)
-        X_WH = self.plant.CalcRelativeTransform(self.context, self.plant.world_frame(), self.hand_frame[arm])
-        f = X_WH.rotation().matrix() @ R.FINGER_AXIS_H
+        f = self.hand_pose_W(arm, q).rotation().matrix() @ R.FINGER_AXIS_H
         return "down" if -f[2] > math.cos(math.radians(45)) else "level"
 
     def contact_point_W(self, arm: str, kind: str, q: np.ndarray) -> np.ndarray:
         """Forward kinematics: the contact point of ``arm``'s ``kind`` face at q (world, m)."""
-        self.plant.SetPositions(self.context, q)
-        X_WH = self.plant.CalcRelativeTransform(self.context, self.plant.world_frame(), self.hand_frame[arm])
-        return X_WH.multiply(R.contact_point_H(arm, kind))
+        return self.hand_pose_W(arm, q).multiply(R.contact_point_H(arm, kind))
 
 
 class MotorSkills:
@@ -844,10 +845,7 @@ class MotorSkills:
 
     def _corners_W(self, arm: str, q: np.ndarray) -> np.ndarray:
         """The eight corners of ``arm``'s paddle at q (world, m), one a row."""
-        self.ik.plant.SetPositions(self.ik.context, q)
-        X_WH = self.ik.plant.CalcRelativeTransform(self.ik.context, self.ik.plant.world_frame(),
-                                                   self.ik.hand_frame[arm])
-        return X_WH.multiply(np.array(PADDLE_CORNERS_H).T).T
+        return self.ik.hand_pose_W(arm, q).multiply(np.array(PADDLE_CORNERS_H).T).T
 
     def _front_m(self, s: HandStroke, q: np.ndarray) -> float:
         """How far the paddle of stroke ``s``'s hand reaches along the stroke's direction at q (m)."""
@@ -865,11 +863,8 @@ class MotorSkills:
         """Whether an acting hand's paddle at q enters one of ``boxes``."""
         if not boxes:
             return False
-        self.ik.plant.SetPositions(self.ik.context, q)
         for s in strokes:
-            X_WH = self.ik.plant.CalcRelativeTransform(self.ik.context, self.ik.plant.world_frame(),
-                                                       self.ik.hand_frame[s.arm])
-            points = X_WH.multiply(PADDLE_POINTS_H.T).T
+            points = self.ik.hand_pose_W(s.arm, q).multiply(PADDLE_POINTS_H.T).T
             if any(box.contains_any(points) for box in boxes):
                 return True
         return False
