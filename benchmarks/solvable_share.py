@@ -13,6 +13,11 @@ episodes that reached the goal among the scenes of each band (passing the highes
 next one but not that; ...; none). Run on a list made without --solvable (e.g. `relaff scenes ...
 --reachable`), it says how many of the scenes a person could set are ones the robot has a sure plan
 for, and how the loop does on the others.
+
+`--stroke-sd CM` judges with models/affordances/idealised_hand.dc, its strokes scattered N(0, CM^2)
+along and across (the file's own is 0.77 cm, the robot's, which it prints; `--model
+models/affordances/idealised.dc` is the exact hand): how many scenes of a list count on a move a
+few millimetres from a neighbour or from a goal's line, for a hand of each precision.
 """
 
 from __future__ import annotations
@@ -20,12 +25,46 @@ from __future__ import annotations
 import argparse
 import collections
 import json
+import math
+import re
+import tempfile
 import time
 from pathlib import Path
 from types import SimpleNamespace
 
 from relaff_drake.commands.scenes import load_solvable
+from relaff_drake.errors import UserError
 from relaff_drake.scene import load_scene_list
+
+AFFORDANCES = Path(__file__).resolve().parents[1] / "models" / "affordances"
+HAND_JUDGE = AFFORDANCES / "idealised_hand.dc"
+HAND_VAR = "stroke_var(0.6)."  # idealised_hand.dc's stroke variance, cm^2 (sd 0.77 cm)
+# how `relaff learn` comments a fitted clause of the acted-on object (the left arm's are mirrors)
+FITTED_MAIN = re.compile(r"% displ[XY] of the main (sprism|bprism): n=(\d+), \d+ parameters, ML fit, residual sd ([\d.]+) cm")
+
+
+def robot_stroke_sd(program: Path = AFFORDANCES / "default.dc") -> tuple[float, int]:
+    """The n-weighted root mean square of a learned program's residual sds of the acted-on prism,
+    over its fitted clauses (every action, both axes), and how many clauses: the robot's stroke
+    precision that idealised_hand.dc takes."""
+    fits = [(int(n), float(sd)) for _, n, sd in FITTED_MAIN.findall(program.read_text())]
+    if not fits:
+        raise UserError(f"{program}: no fitted clause of an acted-on prism (comments '{FITTED_MAIN.pattern}')")
+    return math.sqrt(sum(n * sd ** 2 for n, sd in fits) / sum(n for n, _ in fits)), len(fits)
+
+
+def hand_judge(stroke_sd_cm: float, folder: Path) -> Path:
+    """idealised_hand.dc with its strokes scattered N(0, sd^2) instead, written to ``folder`` (its
+    includes made absolute, so that they still find models/affordances)."""
+    text = HAND_JUDGE.read_text()
+    if text.count(HAND_VAR) != 1 or text.count(":- include('") != 2:
+        raise UserError(f"{HAND_JUDGE}: --stroke-sd expects one fact {HAND_VAR} and two includes "
+                        "(benchmarks/solvable_share.py HAND_VAR); update them together")
+    text = text.replace(HAND_VAR, f"stroke_var({stroke_sd_cm ** 2:g}).")
+    text = text.replace(":- include('", f":- include('{AFFORDANCES}/")
+    out = folder / f"idealised_hand_sd{stroke_sd_cm:g}.dc"
+    out.write_text(text)
+    return out
 
 
 def main(argv=None) -> int:
@@ -41,16 +80,34 @@ def main(argv=None) -> int:
     ap.add_argument("--belief-sd", type=float, default=0.0, metavar="CM",
                     help="judge from a belief like the robot's: every centre N(truth, CM^2) (default 0: the "
                          "exact scene, as --solvable does; the stereo belief's sd is about 0.25)")
+    ap.add_argument("--stroke-sd", type=float, default=None, metavar="CM",
+                    help="judge with models/affordances/idealised_hand.dc, its acted-on box ending N(0, CM^2) off "
+                         "the stroke's end, along and across it (instead of --model)")
     ap.add_argument("--results", type=Path, nargs="*", default=[],
                     help="relaff eval folders run on this list: their successes per band")
     args = ap.parse_args(argv)
+    if args.stroke_sd is None:
+        return report(args, args.model)
+    if args.model is not None:
+        ap.error("--stroke-sd judges with a variant of idealised_hand.dc; leave out --model")
+    if not args.stroke_sd > 0:
+        ap.error(f"--stroke-sd must be more than 0 cm, got {args.stroke_sd}")
+    sd, clauses = robot_stroke_sd()
+    print(f"the robot's stroke sd (models/affordances/default.dc, {clauses} fitted clauses of the acted-on prism, "
+          f"n-weighted RMS): {sd:.2f} cm\n")
+    with tempfile.TemporaryDirectory() as folder:
+        return report(args, str(hand_judge(args.stroke_sd, Path(folder))))
+
+
+def report(args, model: str | None) -> int:
+    """Judge every scene of args.scenes with ``model`` and print the tables."""
     thresholds = sorted(args.thresholds, reverse=True)
     scenes = load_scene_list(args.scenes)
     t0 = time.monotonic()
     band = {}  # scene name -> index of the highest threshold it passes (len(thresholds): none)
     passed, total = collections.Counter(), collections.Counter()
     for t_index, threshold in enumerate(thresholds):
-        solvable = load_solvable(SimpleNamespace(seed=args.seed, max_actions=args.max_actions), args.model, threshold,
+        solvable = load_solvable(SimpleNamespace(seed=args.seed, max_actions=args.max_actions), model, threshold,
                                  args.belief_sd)
         for s in scenes:
             if s.name in band:
@@ -62,8 +119,9 @@ def main(argv=None) -> int:
         total[s.goal, len(s.objects)] += 1
         for t_index in range(len(thresholds)):
             passed[s.goal, len(s.objects), t_index] += band[s.name] <= t_index
+    judge = f"idealised_hand.dc, strokes N(0, {args.stroke_sd:g}^2 cm^2)" if args.stroke_sd else model or "the shipped program"
     start = f"a belief of sd {args.belief_sd:g} cm around each centre" if args.belief_sd else "the exact scene"
-    print(f"{args.scenes}: plans of <= {args.max_actions} actions on {args.model or 'the shipped program'}, "
+    print(f"{args.scenes}: plans of <= {args.max_actions} actions on {judge}, "
           f"from {start} ({time.monotonic() - t0:.0f} s)\n")
     heads = [f"p >= {t:g}" for t in thresholds]
     print("| goal | objects | " + " | ".join(heads) + " |")

@@ -201,6 +201,40 @@ def test_the_idealised_program_carries_a_box_struck_on_the_corner_half_of_the_ti
     np.testing.assert_allclose(x2, -1.0)
 
 
+HAND_DC = "models/affordances/idealised_hand.dc"
+
+
+def test_the_hand_judge_scatters_the_stroke_by_the_robots_precision_and_keeps_the_contacts():
+    # models/affordances/idealised_hand.dc: idealised.dc's strokes, but the acted-on box ends
+    # N(0, stroke_var) off the stroke's end along and across (sd 0.77 cm, the robot's own). A big
+    # prism tapped 20 cm left from x = 21.3 ends exactly 0.3 cm short of carrying the small prism
+    # on its corner (idealised_contacts.dc, shared): the exact judge never moves it; with the hand's
+    # scatter the tap goes 0.3 cm further a third of the time, and then carries it half of those.
+    from relaff_drake.dc import Program, VectorEngine
+    from relaff_drake.scene import parse_scene
+
+    def after(model):
+        p = Program()
+        p.add_file(model)
+        p.add_scene(parse_scene({"frame": "table", "objects": [{"id": "o1", "model": "bprism_a", "x": 21.3, "y": 45.4},
+                                                              {"id": "o2", "model": "sprism_a", "x": -1.0, "y": 55.1}]}, "s"))
+        eng = VectorEngine(p)
+        rng = np.random.default_rng(0)
+        ps = eng.step(eng.prior(20000, rng), "tap(o1,left,20)", rng)
+        return [eng.get(ps, f"{c}:t")[0] for c in ("coordX(o1)", "coordY(o1)", "coordX(o2)")]
+
+    x1, y1, x2 = after(IDEALISED_DC)
+    np.testing.assert_allclose(x1, 3.3)
+    np.testing.assert_allclose(x2, -1.0)
+    x1, y1, x2 = after(HAND_DC)
+    sd = 0.6 ** 0.5
+    assert abs(x1.mean() - 3.3) < 0.02 and abs(x1.std() - sd) < 0.02
+    assert abs(y1.mean() - 45.4) < 0.02 and abs(y1.std() - sd) < 0.02
+    moved = x2 < -1.0
+    np.testing.assert_allclose(x2[moved], x1[moved] - 4.0)  # carried to touching
+    assert abs(moved.mean() - 0.5 * (x1 < 3.0).mean()) < 0.02 and 0.1 < moved.mean() < 0.25
+
+
 def test_relaff_scenes_solvable_with_the_idealised_program_sees_a_blocked_row():
     # goal 2 (small prisms left of big ones, +x) with a big prism right of two small ones in a row:
     # tapping it leftwards twice would pass them if boxes went through one another; they are carried
