@@ -57,7 +57,7 @@ def recorded_step(folder: Path, episode: str, step: int):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("scene", nargs="?", help="a scene file (JSON, scene-format.md)")
+    ap.add_argument("scene", nargs="?", help="a scene file (JSON, docs/scene-format.md)")
     ap.add_argument("--action", help='e.g. "push(o2,left,25)"')
     ap.add_argument("--step", nargs=3, metavar=("FOLDER", "EPISODE", "STEP"),
                     help="instead of a scene and an action: a step of a relaff eval run, as it stood")

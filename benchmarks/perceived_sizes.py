@@ -49,7 +49,7 @@ def sightings(scene, use_station: bool) -> list[dict]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("scenes", help="a scene list (JSON array of scenes, scene-format.md)")
+    ap.add_argument("scenes", help="a scene list (JSON array of scenes, docs/scene-format.md)")
     ap.add_argument("--objects", type=int, nargs="+", default=[2, 3, 6])
     ap.add_argument("--scenes", dest="n_scenes", type=int, default=40, help="scenes per number of objects")
     ap.add_argument("--rig", action="store_true", help="the bare camera rig instead of the station")

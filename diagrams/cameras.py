@@ -6,7 +6,7 @@ below), no distortion. Eyes 68 mm apart, parallel (the images come rectified).
 
 Where the eyes look from (a recommendation for the robot model; ``eye_poses_from_head`` computes it):
 the midpoint between the eyes at table (x, y, z) = (0, -5, 55) cm, pitched 55 degrees down. From there
-both eyes see the whole workspace of scene-format.md (x in [-30, 30], y in [20, 60] cm) with margin:
+both eyes see the whole workspace of docs/scene-format.md (x in [-30, 30], y in [20, 60] cm) with margin:
 every point with x in [-36, 36], y in [14, 66] cm and height 0 to 9 cm lies >= 14 px inside both
 images (so an object whose centre is in the workspace is seen whole, up to lbars near the side edges).
 
@@ -14,7 +14,7 @@ Eye frames: ``left_eye`` and ``right_eye`` are *optical* frames (Drake's camera 
 OpenCV's): +z out of the lens, +x to the image's right, +y to the image's bottom. A robot model whose
 eye frames follow another convention passes ``X_EC`` (the optical frame in the eye frame).
 
-VTK pitfall (field-notes.md, re-measured here: see tests/test_perception_render.py): the renderer
+VTK pitfall (docs/field-notes.md, re-measured here: see tests/test_perception_render.py): the renderer
 behaves as if the principal point were 0.5 px smaller in both coordinates than ``CameraInfo`` says;
 ``intrinsics()`` returns the K that matches the rendered pixels.
 """

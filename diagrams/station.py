@@ -12,7 +12,7 @@ Exported ports (``<instance>.<signal>``):
 
 The arms are tracked by the plant's own PD actuators (gains in the robot SDF) with gravity
 compensation from ``InverseDynamics`` on a robot-only plant added on the actuation port. Contact:
-hydroelastic with compliant boxes at a 5 ms step (field-notes.md); the friction is in the SDFs, an
+hydroelastic with compliant boxes at a 5 ms step (docs/field-notes.md); the friction is in the SDFs, an
 object's scaled per scenario by ``friction_factors`` (the evaluation's friction fault).
 """
 

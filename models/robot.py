@@ -3,7 +3,7 @@
 The robot is built from primitives (Drake reads no STL/DAE): a fixed torso, a head with two optical
 eye frames, and two mirrored 7-DOF arms with the iCub's joint structure and joint limits (shoulder
 pitch, roll, yaw; elbow; wrist pronosupination, pitch, yaw). Link lengths are the iCub's scaled by
-``SCALE`` so that the paper's workspace (scene-format.md) lies in reach; see models/README.md.
+``SCALE`` so that the paper's workspace (docs/scene-format.md) lies in reach; see models/README.md.
 
 Frames (metres, Drake's world W: X to the robot's right, Y away from the robot, Z up, the table top
 at Z = 0). The SDF model frame is placed at the world origin, so every pose in the SDF is a world

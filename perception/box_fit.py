@@ -2,7 +2,7 @@
 
 Why a fit and not the triangulated centroid: the centroid of the visible surface sits above and in
 front of the body centre, and each eye sees more of its own side, so triangulating two region
-centroids is biased along the viewing ray (field-notes.md). A box of known size standing on the
+centroids is biased along the viewing ray (docs/field-notes.md). A box of known size standing on the
 table plane, posed at (x, y, yaw), has one exact silhouette in each eye: the convex hull of its eight
 projected corners. We choose the pose whose silhouettes pass through the observed region boundaries
 in both eyes. Boundary pixels next to another object or the image border are not the object's own

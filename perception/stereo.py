@@ -58,7 +58,7 @@ def disparity(left_rgb: np.ndarray, right_rgb: np.ndarray, matcher=None,
         scale: the downscaling SGBM runs at (1.0: full resolution).
 
     Both images are padded on the left with minDisparity + numDisparities black columns, or SGBM
-    leaves those columns without a match (field-notes.md).
+    leaves those columns without a match (docs/field-notes.md).
     """
     matcher = make_matcher(scale) if matcher is None else matcher
     h, w = left_rgb.shape[:2]

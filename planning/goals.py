@@ -1,4 +1,4 @@
-"""The goal library (paper sections 5.1 and 6.3; scene-format.md's four goals) and a user's own goal.
+"""The goal library (paper sections 5.1 and 6.3; docs/scene-format.md's four goals) and a user's own goal.
 
 A goal is a DC file that defines ``goal:t`` (it may include ``relations.dc`` for near/left/inshelf):
 

@@ -18,7 +18,7 @@ from relaff_drake.errors import UserError
 ARMS = {"tap": ("left", "right"), "push": ("left", "right", "both")}
 PAPER_DISTANCES_CM = {"tap": (10.0, 20.0), "push": (15.0, 25.0)}
 # Distances outside this range are refused: shorter moves do not reach past contact slack, longer
-# ones leave the workspace of scene-format.md.
+# ones leave the workspace of docs/scene-format.md.
 DISTANCE_RANGE_CM = (2.0, 40.0)
 
 _ACTION_RE = re.compile(

@@ -1,6 +1,6 @@
 """The one module that converts between the table frame (cm, degrees) and Drake's world (m, rad).
 
-Table frame T (scene-format.md): x towards the robot's *left*, y away from the robot, origin on the
+Table frame T (docs/scene-format.md): x towards the robot's *left*, y away from the robot, origin on the
 table surface on the robot's mid-sagittal plane, yaw counter-clockwise seen from above. That frame
 is left-handed, so Drake's world W is its mirror in x:
 

@@ -1,6 +1,6 @@
 """What perception tells the rest of the robot about one object (issue 3). Knows no Drake.
 
-Every number is in the table frame of scene-format.md, in centimetres: x towards the robot's left,
+Every number is in the table frame of docs/scene-format.md, in centimetres: x towards the robot's left,
 y away from it. The estimator consumes these; it never sees the simulator's true state.
 """
 

@@ -1,4 +1,4 @@
-"""The dependency direction of design.md: `diagrams` -> `perception`, `planning` -> `relaff_drake`,
+"""The dependency direction of the README's layout: `diagrams` -> `perception`, `planning` -> `relaff_drake`,
 and the core never imports Drake. Each check imports modules in a fresh interpreter, so what an
 earlier test imported cannot hide (or fake) a dependency."""
 

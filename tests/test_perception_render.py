@@ -57,7 +57,7 @@ def spread():
 
 def test_vtk_principal_point_is_half_a_pixel_off_camera_info(five):
     """The rendered mask's centroid matches the projected silhouette with intrinsics(), and is
-    0.5 px off with CameraInfo's own principal point (field-notes.md, re-measured)."""
+    0.5 px off with CameraInfo's own principal point (docs/field-notes.md, re-measured)."""
     scene, images, _ = five
     o = scene.object("a")
     mask = images.left_label == images.labels["a"]

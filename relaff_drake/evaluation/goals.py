@@ -1,4 +1,4 @@
-"""The four goals of scene-format.md as plain Python predicates over table-frame positions (cm).
+"""The four goals of docs/scene-format.md as plain Python predicates over table-frame positions (cm).
 
 This is the harness's own statement of the goals, independent of the DC goal library
 (`planning/goals/goal*.dc`): the scene generator uses it to keep only starting configurations in

@@ -20,7 +20,7 @@ often as in exploration) instead of the learned ones: the scenes a person who kn
 arms would set, judged without the model the evaluation tests. The hook is passed in by the command
 layer, so this core module imports no upper layer.
 
-Every scene is built as a scene-format.md dict and validated by `relaff_drake.scene.parse_scene`
+Every scene is built as a docs/scene-format.md dict and validated by `relaff_drake.scene.parse_scene`
 (on the table, no overlaps). Each configuration draws from its own generator seeded by
 (seed, goal, objects, index), so asking for more configurations keeps the first ones unchanged.
 """
