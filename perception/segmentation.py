@@ -2,7 +2,7 @@
 
 Why HSV thresholds and not the paper's edge-detector + mean-shift segmentation: the robot is told
 each object's colour, the renderer keeps a face's hue under any shading, and the probe in
-field-notes.md found thresholds 10x faster with the same accuracy. Shading changes value (and a
+docs/field-notes.md found thresholds 10x faster with the same accuracy. Shading changes value (and a
 little saturation), so the test is on hue, with loose saturation and value floors.
 """
 
@@ -14,11 +14,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from relaff_drake.catalogue import MIN_HUE_SEPARATION_DEG, MIN_SEGMENTABLE_SATURATION, MIN_SEGMENTABLE_VALUE
+
 MAX_HUE_TOL_DEG = 12.0     # widest hue band accepted around an object's hue
 MIN_SATURATION = 0.35      # the table and the background are below this
 MIN_VALUE = 0.12           # darker than this the hue is noise
 MIN_REGION_PX = 25         # smaller connected pieces are noise, not objects
-SAME_COLOUR_DEG = 8.0      # hues closer than this cannot be told apart (field-notes.md)
+SAME_COLOUR_DEG = MIN_HUE_SEPARATION_DEG  # hues closer than this cannot be told apart
 
 
 @dataclass(frozen=True)
@@ -44,14 +46,15 @@ def colour_classes(colours: dict[str, tuple[float, float, float]]) -> dict[str, 
     distinguishable colour, so two objects' bands never overlap.
 
     Raises:
-        ValueError: a colour too grey for colour segmentation (saturation below 0.4).
+        ValueError: a colour too grey or dark for colour segmentation (a scene file cannot hold one:
+            relaff_drake/scene.py refuses it).
     """
     hues = {}
     for oid, rgb in colours.items():
         h, s, v = colorsys.rgb_to_hsv(*rgb)
-        if s < 0.4 or v < 0.2:
+        if s < MIN_SEGMENTABLE_SATURATION or v < MIN_SEGMENTABLE_VALUE:
             raise ValueError(f"object {oid!r}: colour {list(rgb)} is too grey or dark to segment "
-                             "(needs HSV saturation >= 0.4 and value >= 0.2)")
+                             f"(needs HSV saturation >= {MIN_SEGMENTABLE_SATURATION} and value >= {MIN_SEGMENTABLE_VALUE})")
         hues[oid] = (h * 360.0, s)
     classes = {}
     for oid, (h, s) in hues.items():

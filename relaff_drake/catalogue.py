@@ -1,4 +1,4 @@
-"""The object catalogue of scene-format.md: the five boxes of the paper, their shapes and sizes.
+"""The object catalogue of docs/scene-format.md: the five boxes of the paper, their shapes and sizes.
 
 Sizes are (x, y, z) in centimetres at yaw 0 in the table frame. This module knows no Drake; the
 SDFormat models under ``models/objects/`` are generated from it (see ``models/objects.py``).
@@ -44,8 +44,14 @@ def model(name: str) -> ObjectModel:
         raise KeyError(f"unknown model {name!r}; known models: {', '.join(CATALOGUE)}") from None
 
 
+# What colour segmentation can tell apart (perception/segmentation.py, docs/field-notes.md): a colour
+# needs at least this HSV saturation and value, and two objects' hues at least this far apart.
+MIN_SEGMENTABLE_SATURATION = 0.4
+MIN_SEGMENTABLE_VALUE = 0.2
+MIN_HUE_SEPARATION_DEG = 8.0
+
 # Hues ordered so that the first few objects of a scene are as far apart in hue as possible
-# (colour segmentation needs >= 8 degrees; see field-notes.md). Red-ish hues near the table's
+# (colour segmentation needs MIN_HUE_SEPARATION_DEG). Red-ish hues near the table's
 # wood colour are avoided. 18 entries, none closer than 15 degrees to another.
 _PALETTE_HUES_DEG = (
     0, 120, 240, 60, 180, 300, 30, 150, 270, 90, 210, 330, 15, 135, 255, 195, 315, 75,

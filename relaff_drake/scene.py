@@ -1,4 +1,4 @@
-"""Scene files (scene-format.md): load, validate, write. Table frame, centimetres, degrees.
+"""Scene files (docs/scene-format.md): load, validate, write. Table frame, centimetres, degrees.
 
 Every part of the system (CLI, simulator, perception output, planner, evaluation) reads scenes
 through this module, and a scene that breaks the contract is refused here with a message naming the
@@ -7,6 +7,7 @@ file, the object and the reason. Nothing is moved, clipped or dropped.
 
 from __future__ import annotations
 
+import colorsys
 import json
 import math
 import re
@@ -16,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from relaff_drake.errors import UserError
-from relaff_drake.catalogue import CATALOGUE, TABLE_X_CM, TABLE_Y_CM, palette_color
+from relaff_drake.catalogue import (CATALOGUE, MIN_HUE_SEPARATION_DEG, MIN_SEGMENTABLE_SATURATION,
+                                    MIN_SEGMENTABLE_VALUE, TABLE_X_CM, TABLE_Y_CM, palette_color)
 
 ID_PATTERN = re.compile(r"^[a-z][a-z0-9_]*$")
 GOALS = (1, 2, 3, 4)
@@ -29,7 +31,7 @@ _SCENE_FIELDS = {"frame", "objects", "goal", "name"}
 
 
 class SceneError(UserError, ValueError):
-    """A scene that breaks the contract of scene-format.md."""
+    """A scene that breaks the contract of docs/scene-format.md."""
 
 
 @dataclass(frozen=True)
@@ -183,6 +185,11 @@ def parse_scene(data, source: str = "<scene>") -> Scene:
                     or any(isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= 1 for v in c)):
                 raise SceneError(f"{where}: color must be a list of three numbers in [0, 1], got {c!r}")
             color = tuple(float(v) for v in c)
+            _, sat, val = colorsys.rgb_to_hsv(*color)
+            if sat < MIN_SEGMENTABLE_SATURATION or val < MIN_SEGMENTABLE_VALUE:
+                raise SceneError(f"{where}: color {c!r} is too grey or dark for colour segmentation (needs HSV "
+                                 f"saturation >= {MIN_SEGMENTABLE_SATURATION} and value >= {MIN_SEGMENTABLE_VALUE}; "
+                                 f"it has {sat:.2f} and {val:.2f})")
         else:
             try:
                 color = palette_color(order[oid])
@@ -190,6 +197,13 @@ def parse_scene(data, source: str = "<scene>") -> Scene:
                 raise SceneError(f"{where}: {e}") from None
         objects.append(SceneObject(oid, model, x, y, yaw, color))
 
+    for i, a in enumerate(objects):  # perception tells the objects apart by colour alone
+        for b in objects[i + 1:]:
+            apart = _hue_distance_deg(a.color, b.color)
+            if apart < MIN_HUE_SEPARATION_DEG:
+                raise SceneError(f"{source}: object {b.id!r}: its color {list(b.color)} is {apart:.1f} degrees of hue "
+                                 f"from object {a.id!r}'s {list(a.color)}; colour segmentation needs "
+                                 f"{MIN_HUE_SEPARATION_DEG:g} (each object its own colour)")
     for obj in objects:
         corners = obj.footprint()
         if (corners[:, 0].min() < TABLE_X_CM[0] or corners[:, 0].max() > TABLE_X_CM[1]
@@ -205,6 +219,11 @@ def parse_scene(data, source: str = "<scene>") -> Scene:
             if depth > OVERLAP_TOLERANCE_CM:
                 raise SceneError(f"{source}: object {b.id!r}: overlaps object {a.id!r} by {depth:.2f} cm")
     return Scene(tuple(objects), goal, name, source)
+
+
+def _hue_distance_deg(a, b) -> float:
+    d = abs(colorsys.rgb_to_hsv(*a)[0] - colorsys.rgb_to_hsv(*b)[0]) * 360.0
+    return min(d, 360.0 - d)
 
 
 def _read_json(path: Path):

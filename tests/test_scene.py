@@ -30,6 +30,9 @@ def test_paper_scene_loads_with_palette_colours():
     ({"id": "o1", "model": "sprism_a", "x": 80, "y": 40}, "lies off the table"),
     ({"id": "o1", "model": "sprism_a", "x": 0, "y": 40, "colour": [1, 0, 0]}, "unknown field"),
     ({"id": "o1", "model": "sprism_a", "x": 0, "y": 40, "color": [2, 0, 0]}, "color must be"),
+    # perception could not segment it: refused here, not when the loop starts
+    ({"id": "o1", "model": "sprism_a", "x": 0, "y": 40, "color": [0.6, 0.58, 0.52]}, "too grey or dark"),
+    ({"id": "o1", "model": "sprism_a", "x": 0, "y": 40, "color": [0.1, 0.1, 0.15]}, "too grey or dark"),
 ])
 def test_bad_objects_are_refused_naming_the_reason(obj, message):
     with pytest.raises(SceneError, match=message):
@@ -46,6 +49,22 @@ def test_repeated_id_and_overlap_are_refused():
     # touching is allowed: sprism is 4 cm wide in x
     parse_scene(scene({"id": "o1", "model": "sprism_a", "x": 0, "y": 40},
                       {"id": "o2", "model": "sprism_a", "x": 4, "y": 40}))
+
+
+def test_two_objects_of_one_colour_are_refused():
+    # perception tells objects apart by colour alone: the same (or a nearly the same) hue twice
+    # would let it swap them; a palette colour given explicitly to another object counts too
+    from relaff_drake.catalogue import palette_color
+
+    with pytest.raises(SceneError, match=r"'o2': its color .* 0.0 degrees of hue from object 'o1'"):
+        parse_scene(scene({"id": "o1", "model": "sprism_a", "x": 0, "y": 40, "color": [0.8, 0.1, 0.1]},
+                          {"id": "o2", "model": "bprism_a", "x": 10, "y": 40, "color": [0.9, 0.2, 0.2]}))
+    with pytest.raises(SceneError, match="'o2': its color"):
+        parse_scene(scene({"id": "o1", "model": "sprism_a", "x": 0, "y": 40},
+                          {"id": "o2", "model": "bprism_a", "x": 10, "y": 40, "color": list(palette_color(0))}))
+    # 10 degrees of hue apart is enough
+    parse_scene(scene({"id": "o1", "model": "sprism_a", "x": 0, "y": 40, "color": [0.9, 0.09, 0.09]},
+                      {"id": "o2", "model": "bprism_a", "x": 10, "y": 40, "color": [0.9, 0.24, 0.09]}))
 
 
 def test_yaw_turns_the_footprint_ccw_from_above():
