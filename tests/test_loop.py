@@ -120,6 +120,48 @@ def test_bad_goal_and_missing_model_are_one_clear_line(tmp_path, capsys):
     assert "give a goal" in capsys.readouterr().err
 
 
+def _fake_loop(calls):
+    """A stand-in for run_loop that writes the replay where the real one does: after the loop."""
+    import types
+
+    def run_loop(scene, goal, options, meshcat=None, record_html=None, on_step=None):
+        calls.append(record_html)
+        Path(record_html).write_text("<html></html>")
+        return types.SimpleNamespace(reason="goal", success=True, actions=[], notes=[], sim_seconds=0.0,
+                                     wall_seconds=0.0, to_json=lambda: {"success": True})
+    return run_loop
+
+
+def test_run_and_demo_make_the_folder_of_the_replay_before_the_loop(tmp_path, capsys, monkeypatch):
+    import types
+
+    import diagrams.closed_loop
+    import pydrake.geometry
+    from relaff_drake.commands import _meshcat
+
+    calls = []
+    monkeypatch.setattr(diagrams.closed_loop, "run_loop", _fake_loop(calls))
+    monkeypatch.setattr(_meshcat, "open_meshcat", lambda show, record: None)
+    monkeypatch.setattr(pydrake.geometry, "Meshcat", lambda: types.SimpleNamespace(web_url=lambda: "http://x"))
+    path = tmp_path / "paper.json"
+    save_scene(PAPER, path)
+    replay = tmp_path / "nodir" / "x.html"
+    assert main(["run", str(path), "--goal", "1", "--perception", "truth", "--model", MODEL, "--json",
+                 "--record", str(replay)]) == 0
+    assert replay.read_text() == "<html></html>"
+    demo_replay = tmp_path / "other" / "nodir" / "d.html"
+    assert main(["demo", "--model", MODEL, "--record", str(demo_replay)]) == 0
+    assert demo_replay.read_text() == "<html></html>" and f"replay saved to {demo_replay}" in capsys.readouterr().out
+    # a folder that cannot be made is one line before the loop runs
+    blocked = tmp_path / "a_file"
+    blocked.write_text("")
+    for argv in (["run", str(path), "--goal", "1", "--model", MODEL], ["demo", "--model", MODEL]):
+        assert main([*argv, "--record", str(blocked / "r.html")]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"{blocked} is a file, not a folder" in err
+    assert len(calls) == 2
+
+
 @pytest.mark.slow
 def test_run_episode_with_stereo_perception_gives_a_valid_record():
     # The harness's entry point on the robot's eyes.

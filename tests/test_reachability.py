@@ -118,3 +118,24 @@ def test_reach_cli_draws_the_map(tmp_path, capsys):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert main(["reach", "--arm", "both", "--action", "tap"]) == 2
     assert "two-arm push" in capsys.readouterr().err
+
+
+def test_reach_cli_makes_the_folder_of_the_png(tmp_path):
+    from relaff_drake.cli import main
+
+    png = tmp_path / "nodir" / "deeper" / "m.png"
+    assert main(["reach", "--arm", "right", "--action", "tap", "--png", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("distance", ["-5", "1", "40.5", "500"])
+def test_reach_cli_refuses_distances_act_refuses(capsys, distance):
+    from relaff_drake.actions import parse_action
+    from relaff_drake.cli import main
+    from relaff_drake.errors import UserError
+
+    assert main(["reach", "--arm", "right", "--action", "tap", "--distance", distance]) == 2
+    out = capsys.readouterr()
+    assert out.out == "" and f"distance {float(distance):g} cm is outside [2, 40] cm" in out.err
+    with pytest.raises(UserError, match=r"is outside \[2, 40\] cm"):  # what `relaff act` says of it
+        parse_action(f"tap(o1,right,{distance})")

@@ -155,6 +155,32 @@ def test_cli_act_refuses_bad_scenes(tmp_path, capsys, monkeypatch, objects, word
         assert w in err
 
 
+def test_cli_act_makes_the_folder_of_the_replay_before_simulating(tmp_path, capsys, monkeypatch):
+    import types
+
+    import diagrams.run_action as ra
+    from relaff_drake.commands import _meshcat
+
+    def simulate(scene, action, meshcat=None, record_html=None, check_reach=True):
+        with open(record_html, "w") as f:  # as the real run does at its end (station.finish_recording)
+            f.write("<html></html>")
+        return types.SimpleNamespace(to_dict=lambda: {"action": str(action)})
+
+    monkeypatch.setattr(ra, "simulate_action", simulate)
+    monkeypatch.setattr(_meshcat, "open_meshcat", lambda show, record: None)
+    path = _write(tmp_path, {"objects": [{"id": "o1", "model": "sprism_a", "x": 0, "y": 40}]})
+    replay = tmp_path / "nodir" / "act.html"
+    assert main(["act", path, "--action", "tap(o1,right,10)", "--json", "--record", str(replay)]) == 0
+    assert replay.read_text() == "<html></html>" and f"wrote {replay}" in capsys.readouterr().err
+    # a folder that cannot be made is refused before anything is simulated
+    monkeypatch.setattr(ra, "simulate_action", lambda *a, **k: pytest.fail("simulated without a place to write"))
+    blocked = tmp_path / "a_file"
+    blocked.write_text("")
+    assert main(["act", path, "--action", "tap(o1,right,10)", "--record", str(blocked / "act.html")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"--record {blocked / 'act.html'}: {blocked} is a file, not a folder" in err
+
+
 def test_cli_act_refuses_an_unknown_object(tmp_path, capsys):
     path = _write(tmp_path, {"objects": [{"id": "o1", "model": "sprism_a", "x": 0, "y": 40}]})
     assert main(["act", path, "--action", "tap(o9,right,10)"]) == 2

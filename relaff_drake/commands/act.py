@@ -35,6 +35,7 @@ def _table(outcome) -> str:
 def run(args) -> int:
     from relaff_drake.actions import parse_action
     from relaff_drake.commands._meshcat import open_meshcat, serve_until_interrupted
+    from relaff_drake.commands._output import prepare_output
     from relaff_drake.errors import UserError
     from relaff_drake.scene import load_scene
 
@@ -46,6 +47,8 @@ def run(args) -> int:
     from diagrams.run_action import check_reachable, simulate_action
 
     check_reachable(scene, action)  # refuse before building anything
+    if args.record:
+        prepare_output(args.record, "--record")
     meshcat = open_meshcat(args.meshcat, args.record)
     if meshcat is not None:
         # Look at the table from above the robot's right shoulder (world: m).

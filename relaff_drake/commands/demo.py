@@ -35,9 +35,10 @@ def run(args) -> int:
     from diagrams.closed_loop import LoopOptions, run_loop
     from planning.domain import model_path
     from relaff_drake.commands._meshcat import serve_until_interrupted
+    from relaff_drake.commands._output import prepare_output
 
     model_path(args.model)
-    record = Path(args.record).resolve()
+    record = prepare_output(args.record, "--record").resolve()  # the replay is written after the loop
     meshcat = Meshcat()
     print(f"relaff demo: {scene.name}\n  scene {DEMO_SCENE}\n  watch it live: {meshcat.web_url()}", flush=True)
     result = run_loop(scene, goal, LoopOptions(perception=args.perception, seed=args.seed, model=args.model),

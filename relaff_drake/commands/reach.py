@@ -72,7 +72,7 @@ def _png(path, arm, kind, distance, size) -> None:
 
 
 def run(args) -> int:
-    from relaff_drake.actions import PAPER_DISTANCES_CM
+    from relaff_drake.actions import DISTANCE_RANGE_CM, PAPER_DISTANCES_CM
     from relaff_drake.catalogue import CATALOGUE
     from relaff_drake.errors import UserError
 
@@ -90,9 +90,16 @@ def run(args) -> int:
     if args.model not in CATALOGUE:
         raise UserError(f"unknown model {args.model!r}; known models: {', '.join(CATALOGUE)}")
     distance = min(PAPER_DISTANCES_CM[args.action]) if args.distance is None else args.distance
+    lo, hi = DISTANCE_RANGE_CM  # the range `relaff act` (parse_action) accepts
+    if not lo <= distance <= hi:
+        raise UserError(f"--distance {distance:g}: distance {distance:g} cm is outside [{lo:g}, {hi:g}] cm")
     size = CATALOGUE[args.model].size_cm[:2]
     from planning.reachability import MapsMissing
 
+    if args.png:
+        from relaff_drake.commands._output import prepare_output
+
+        prepare_output(args.png, "--png")
     try:
         if args.png:
             _png(args.png, args.arm, args.action, distance, size)

@@ -97,8 +97,11 @@ def run(args) -> int:
     from diagrams.closed_loop import LoopOptions, run_loop
     from planning.domain import model_path
     from relaff_drake.commands._meshcat import open_meshcat, serve_until_interrupted
+    from relaff_drake.commands._output import prepare_output
 
     model_path(args.model)  # a missing model is one clear line before anything is built
+    if args.record:
+        prepare_output(args.record, "--record")  # the replay is written after the whole loop
     options = LoopOptions(perception=args.perception, max_actions=args.max_actions, episodes=args.episodes,
                           horizon=args.horizon, particles=args.particles, seed=args.seed, model=args.model,
                           planner=args.planner)
