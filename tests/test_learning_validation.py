@@ -94,3 +94,43 @@ def test_an_action_the_program_does_not_model_is_named(learned, tmp_path, capsys
     write_rows(held, synthetic_rows(PUSH15, 4, seed=17))
     assert main(["validate", str(d / "m.dc"), str(held), "--samples", "50"]) == 0
     assert "defines no effect of push(15, right): its objects are predicted to stay" in capsys.readouterr().err
+
+
+def test_validate_reports_the_rows_it_does_not_use(learned, tmp_path, capsys):
+    # Rows whose action was outside the action space have no effect to compare with: they are
+    # counted, as `relaff learn` counts them, so the numbers add up to the file's rows.
+    d, _ = learned
+    from dataclasses import replace
+
+    rows = synthetic_rows(TAP10, 8, seed=18, perception_sd=0.3)
+    effects = ("displX_main", "displY_main", "displX_sec", "displY_sec")
+    outside = {c + s: None for c in effects for s in ("", "_true")}
+    rows[:3] = [replace(r, in_action_space=False, **outside) for r in rows[:3]]
+    held = tmp_path / "held.csv"
+    write_rows(held, rows)
+    assert main(["validate", str(d / "m.dc"), str(held), "--samples", "20"]) == 0
+    out = capsys.readouterr().out
+    assert "on 5 held-out actions" in out
+    assert "3 row(s) not used: action not in the action space, or an object not perceived" in out
+    assert main(["validate", str(d / "m.dc"), str(held), "--samples", "20", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["rows"] == 8 and report["rows_not_used"] == 3 and report["metrics"]["all"]["n"] == 5
+
+
+@pytest.mark.parametrize("program, words", [
+    # no transition.dc: nothing says where an action leaves the objects
+    ("displ(Obj) ~ gaussian(3, 1) := push(Obj).\npush(o1).\n", ["defines no coordX(O):t+1", "transition.dc"]),
+    # a transition that covers pushes only
+    ("coordX(O):t+1 ~ val(X) := coordX(O):t ~= X, action(push(_, _, _)).\n"
+     "coordY(O):t+1 ~ val(Y) := coordY(O):t ~= Y.\n", ["coordX(o1):t+1 is undefined after tap(o1,right,10)"]),
+])
+def test_validate_a_program_without_a_transition_is_one_clear_line(tmp_path, capsys, program, words):
+    model = tmp_path / "no_transition.dc"
+    model.write_text(program)
+    held = tmp_path / "held.csv"
+    write_rows(held, synthetic_rows(TAP10, 3, seed=19))
+    assert main(["validate", str(model), str(held), "--samples", "5"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err and str(model) in err
+    for w in words:
+        assert w in err

@@ -44,7 +44,7 @@ def format_table(results: dict[str, dict]) -> str:
 
 def run(args) -> int:
     from relaff_drake.learning.schema import read_exploration_csv
-    from relaff_drake.learning.model import failed_execution
+    from relaff_drake.learning.model import failed_execution, not_used_note
     from relaff_drake.learning.validation import by_action, plot, predict
 
     if args.samples < 2:
@@ -53,6 +53,8 @@ def run(args) -> int:
     pred = predict(args.model, rows, args.samples, args.seed, truth=args.truth, engine=args.engine,
                    keep_failed=args.keep_failed)
     failed = sum(failed_execution(r) for r in rows)
+    # rows predict() leaves out for lack of an observed effect (a failed row is counted as failed only)
+    not_used = len(rows) - len(pred.rows) - (0 if args.keep_failed else failed)
     if not pred.rows:
         raise UserError(f"{args.heldout}: no executed, fully perceived row to validate on")
     results = by_action(pred, args.moved_cm)
@@ -60,11 +62,14 @@ def run(args) -> int:
         print(f"note: {args.model} defines no effect of {a}: its objects are predicted to stay", file=sys.stderr)
     if args.json:
         print(json.dumps({"model": args.model, "heldout": args.heldout, "samples": args.samples,
+                          "rows": len(rows), "rows_not_used": not_used,
                           "failed_executions": failed, "failed_included": args.keep_failed,
                           "metrics": results}, indent=2))
     else:
         print(f"{args.model} on {len(pred.rows)} held-out actions of {args.heldout} "
               f"({'true' if args.truth else 'perceived'} effects; RMSE in cm, LL: mean log-likelihood per axis)")
+        if not_used:
+            print(not_used_note(not_used))
         if failed:
             print(f"{failed} held-out row(s) had a force stop on the approach (no stroke): "
                   f"{'included' if args.keep_failed else 'left out; --keep-failed includes them'}")

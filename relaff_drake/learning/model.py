@@ -132,6 +132,12 @@ def failed_execution(row: ExplorationRow) -> bool:
     return "force stop on approach" in row.exec_note
 
 
+def not_used_note(n: int) -> str:
+    """The note on rows without an effect to fit or compare with (ExplorationRow.observed is None),
+    as learn and validate report them."""
+    return f"{n} row(s) not used: action not in the action space, or an object not perceived"
+
+
 def _samples(rows: list[ExplorationRow], truth: bool, moved_cm: float) -> dict[ActionKey, list[_Sample]]:
     out: dict[ActionKey, list[_Sample]] = {}
     for r in rows:
@@ -273,7 +279,7 @@ def learn(rows: list[ExplorationRow], truth: bool = False, moved_cm: float = DEF
     n_used = sum(len(v) for v in by_action.values())
     skipped = len(rows) - n_used
     if skipped:
-        notes.append(f"{skipped} row(s) not used: action not in the action space, or an object not perceived")
+        notes.append(not_used_note(skipped))
     actions: dict[ActionKey, ActionModel] = {}
     for (kind, param, arm), samples in sorted(by_action.items()):
         am = ActionModel(kind, param, arm)

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from relaff_drake.errors import UserError
 from relaff_drake.learning.model import failed_execution
 from relaff_drake.learning.schema import ExplorationRow
 from relaff_drake.scene import Scene, SceneObject
@@ -82,6 +83,11 @@ def predict(model_path: str | Path, rows: list[ExplorationRow], n_samples: int, 
     from relaff_drake.dc.program import Program
 
     base = Program.from_file(model_path)
+    if not any(c.key in (("coordX", 1), ("coordY", 1)) and c.time == "t+1" for c in base.clauses):
+        # without them no action moves anything: every prediction would be undefined
+        raise UserError(f"{model_path}: defines no coordX(O):t+1 or coordY(O):t+1 clause, so it cannot say "
+                        "where an action leaves the objects; an affordance program includes "
+                        "models/affordances/transition.dc for that, as models/affordances/default.dc does")
     rng = np.random.default_rng(seed)
     used = [r for r in rows if r.observed(truth) is not None and r.observed(False) is not None
             and (keep_failed or not failed_execution(r))]
@@ -106,8 +112,10 @@ def predict(model_path: str | Path, rows: list[ExplorationRow], n_samples: int, 
             for axis, start in (("X", o.x), ("Y", o.y)):
                 vals, defined, _ = eng.value(parts, parse_single(f"coord{axis}({o.id}):t", "term"), rng)
                 if not defined.all():
-                    raise ValueError(f"{model_path}: coord{axis}({o.id}) undefined after the action in "
-                                     f"episode {row.episode}: does the program include transition.dc?")
+                    raise UserError(f"{model_path}: coord{axis}({o.id}):t+1 is undefined after {action} "
+                                    f"(held-out episode {row.episode}) in {int((~defined).sum())} of "
+                                    f"{defined.size} samples: its coordX/coordY:t+1 clauses do not cover "
+                                    "this action")
                 samples[f"displ{axis}_{who}"][i] = vals - start
                 observed[f"displ{axis}_{who}"][i] = obs[f"displ{axis}_{who}"]
     return Predictions(used, samples, observed, undefined)
