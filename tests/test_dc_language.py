@@ -116,6 +116,35 @@ def test_cli_errors_exit_2_one_line(capsys, argv, msg):
     assert code == 2 and msg in err and err.count("\n") == 1 and "Traceback" not in err
 
 
+@pytest.mark.parametrize("query, where", [
+    ("displ(o1) ~= D, D >", "column 20: syntax error: unexpected end of the query"),  # 19 characters
+    ("displ(o1) ~= D, D > 6.", None),  # a final '.' is allowed
+    ("displ(o1 ~= D", "column 14: syntax error: unexpected end of the query; expected ')', ','"),
+    ("displ(o1) ~= D, ) > 6", "column 17: syntax error: unexpected ')'"),
+    ("  displ(o1) $ D", "column 13: syntax error: unexpected character '$'"),  # the user's columns
+])
+def test_query_syntax_errors_point_into_the_query(capsys, query, where):
+    code, _out, err = run_cli(capsys, "query", str(FIX / "push_displ.dc"), "--query", query, "--samples", "10")
+    if where is None:
+        assert code == 0
+        return
+    assert code == 2 and f"query {query!r}, {where}" in err and err.count("\n") == 1
+
+
+def test_query_without_a_scene_says_the_program_needs_one(capsys, tmp_path):
+    # default.dc's transition uses object/1, which only a scene defines: the shipped file is fine
+    default = FIX.parents[2] / "models" / "affordances" / "default.dc"
+    code, _out, err = run_cli(capsys, "query", str(default), "--expect", "coordX(o1):t")
+    assert code == 2 and err.count("\n") == 1
+    assert "transition.dc:10: unknown predicate object/1 (no clause defines it)" in err  # the reason stays
+    assert "object/1 comes from a scene: give --scene SCENE.json" in err
+    # a program that defines object/1 itself gets no such hint
+    f = tmp_path / "p.dc"
+    f.write_text("object(o1).\np ~ gaussian(0, 1) := object(o1), q.\n")
+    code, _out, err = run_cli(capsys, "query", str(f), "--query", "p ~= _")
+    assert code == 2 and "unknown predicate q/0" in err and "--scene" not in err
+
+
 def test_cli_falls_back_to_reference_with_a_warning(capsys, tmp_path):
     f = tmp_path / "mv.dc"
     f.write_text("m ~ gaussian([0, 0], [1, 0, 0, 1]).\n")

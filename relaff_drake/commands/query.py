@@ -7,6 +7,9 @@ import json
 
 from relaff_drake.errors import UserError
 
+# The facts a scene adds (add_common's --scene): a program that uses them needs one.
+SCENE_FACTS = ("object/1", "shape/2")
+
 
 def add_arguments(parser) -> None:
     parser.add_argument("program", help="the DC program (.dc)")
@@ -38,6 +41,15 @@ def load_program(args):
     if args.samples < 1:
         raise UserError(f"--samples must be >= 1, got {args.samples}")
     return program
+
+
+def scene_hint(args, error: UserError) -> UserError:
+    """``error``, with a hint to give --scene when none was given and the error is that a scene's
+    fact is undefined (so it does not read as if the program file were broken)."""
+    missing = [p for p in SCENE_FACTS if f"unknown predicate {p} (no clause defines it)" in str(error)]
+    if args.scene is None and missing:
+        return UserError(f"{error}; {missing[0]} comes from a scene: give --scene SCENE.json")
+    return error
 
 
 def registry_for(program, texts=()):
@@ -119,6 +131,15 @@ def print_result(args, key: str, value: float, what: str, engine, ess: float | N
 
 
 def run(args) -> int:
+    from relaff_drake.dc import DCError
+
+    try:
+        return _run(args)
+    except DCError as e:
+        raise scene_hint(args, e) from None
+
+
+def _run(args) -> int:
     from relaff_drake.dc import expectation
     from relaff_drake.dc.query import estimate
 

@@ -113,24 +113,36 @@ def _describe_expected(names) -> str:
     return ", ".join(readable) if readable else "nothing"
 
 
+_PARSE_ERRORS = (lark.UnexpectedCharacters, lark.UnexpectedToken, lark.UnexpectedEOF)
+
+
+def _syntax_error(e: lark.UnexpectedInput, text: str) -> tuple[int, int, str, str, bool]:
+    """(line, column, what was unexpected, what was expected, whether the text ended too early) of
+    lark's error ``e`` on ``text``."""
+    if isinstance(e, lark.UnexpectedCharacters):
+        return e.line, e.column, f"character {text[e.pos_in_stream]!r}", _describe_expected(e.allowed or ()), False
+    if isinstance(e, lark.UnexpectedToken):
+        at_end = e.token.type == "$END"
+        tok = "end of input" if at_end else repr(str(e.token))
+        line, col = (e.line, e.column) if e.line not in (None, -1) else _end_position(text)
+        return line, col, tok, _describe_expected(e.expected), at_end
+    line, col = _end_position(text)
+    return line, col, "end of input", _describe_expected(e.expected), True
+
+
 def parse_text(text: str, source: str = "<text>") -> list[Item]:
     """Parse a whole program. Raises DCSyntaxError naming ``source``:line:column."""
     try:
         tree = _parser().parse(text)
-    except lark.UnexpectedCharacters as e:
-        raise DCSyntaxError(
-            f"{source}:{e.line}:{e.column}: syntax error: unexpected character {text[e.pos_in_stream]!r}; "
-            f"expected {_describe_expected(e.allowed or ())}") from None
-    except lark.UnexpectedToken as e:
-        tok = "end of input" if e.token.type == "$END" else repr(str(e.token))
-        line, col = (e.line, e.column) if e.line not in (None, -1) else _end_position(text)
-        raise DCSyntaxError(
-            f"{source}:{line}:{col}: syntax error: unexpected {tok}; expected {_describe_expected(e.expected)}"
-        ) from None
-    except lark.UnexpectedEOF as e:
-        line, col = _end_position(text)
-        raise DCSyntaxError(f"{source}:{line}:{col}: syntax error: unexpected end of input; "
-                            f"expected {_describe_expected(e.expected)} (a missing '.'?)") from None
+    except _PARSE_ERRORS as e:
+        line, col, bad, expected, _ = _syntax_error(e, text)
+        if isinstance(e, lark.UnexpectedEOF):
+            expected += " (a missing '.'?)"
+        raise DCSyntaxError(f"{source}:{line}:{col}: syntax error: unexpected {bad}; expected {expected}") from None
+    return _items(tree)
+
+
+def _items(tree) -> list[Item]:
     items = []
     tf = _ToTerms()
     for node in tree.children:
@@ -155,11 +167,32 @@ def _end_position(text: str) -> tuple[int, int]:
     return len(lines), len(lines[-1]) + 1
 
 
+# parse_term parses a body as the clause  '$q' := BODY .
+_BODY_HEAD = "'$q' := "
+# The kinds of text parse_term is given (its ``what``), for "unexpected end of the query".
+_TEXT_KINDS = ("query", "evidence", "action", "goal", "pattern")
+
+
 @lru_cache(maxsize=4096)
 def parse_term(text: str, what: str = "term"):
     """One body (a conjunction), e.g. a query ``goal:t`` or evidence ``coordX(o1):0 ~= 3``.
-    Cached: queries and actions repeat at every step of a planner or filter (terms are immutable)."""
-    items = parse_text(f"'$q' := {text.strip().rstrip('.')} .", source=what)
+    Cached: queries and actions repeat at every step of a planner or filter (terms are immutable).
+    A syntax error names the line and column in ``text`` itself, not in the clause it is parsed as."""
+    body = text.rstrip().rstrip(".")  # leading spaces stay, so columns are the user's
+    clause = f"{_BODY_HEAD}{body} ."
+    try:
+        tree = _parser().parse(clause)
+    except _PARSE_ERRORS as e:
+        line, col, bad, expected, at_end = _syntax_error(e, clause)
+        if line == 1:
+            col -= len(_BODY_HEAD)
+        end = _end_position(body)
+        if at_end or (line, col) >= end:  # at the " ." added above (or a comment hid it): the text stops too early
+            kind = what.split(" ", 1)[0]
+            line, col, bad = *end, f"end of the {kind if kind in _TEXT_KINDS else 'text'}"
+        where = f"line {line}, column {col}" if "\n" in body else f"column {col}"
+        raise DCSyntaxError(f"{what}, {where}: syntax error: unexpected {bad}; expected {expected}") from None
+    items = _items(tree)
     if len(items) != 1 or items[0].kind != "clause":
         raise DCSyntaxError(f"{what}: expected one body, got {text!r}")
     return items[0].body
