@@ -61,8 +61,9 @@ def load_goal(number: int | None = None, goal_file: str | Path | None = None) ->
     except DCError as e:
         raise UserError(f"goal {name}: {e}") from None
     if not any(c.key == ("goal", 0) and c.time == "t" for c in program.clauses):
-        raise UserError(f"{path}: defines no goal:t clause (write e.g. 'goal:t := near(o1, o2):t.', "
-                        "with ':- include(\\'relations.dc\\').' for near/left/inshelf)")
+        # near/left/inshelf come with every goal (planning/domain.py adds relations.dc): no include needed
+        raise UserError(f"{path}: defines no goal:t clause; write one, e.g. \"goal:t := near(o1, o2):t.\" "
+                        "(near/2, left/2 and inshelf/1 are always available)")
     return Goal(name, path, program)
 
 

@@ -77,8 +77,12 @@ def test_goal_naming_an_object_not_in_the_scene_is_refused(tmp_path):
 def test_goal_file_without_goal_clause_is_refused(tmp_path):
     f = tmp_path / "nogoal.dc"
     f.write_text("target:t := inshelf(o1):t.\n")
-    with pytest.raises(UserError, match="defines no goal:t clause"):
+    with pytest.raises(UserError, match="defines no goal:t clause") as e:
         load_goal(goal_file=f)
+    # the example prints cleanly, and the relations need no include (they always come with a goal)
+    message = str(e.value)
+    assert '"goal:t := near(o1, o2):t."' in message and "\\" not in message
+    assert "include" not in message and "near/2, left/2 and inshelf/1 are always available" in message
 
 
 @pytest.mark.parametrize("kwargs, message", [
