@@ -76,10 +76,21 @@ class PlanResult:
     sweeping: tuple[str, ...] = ()
 
     def to_json(self) -> dict:
-        """The CLI's JSON: {"q": {...}, "best": ..., "p_goal": ..., "seconds": ...}."""
-        return {"q": {a: round(v, 6) for a, v in self.q.items()}, "best": self.best,
-                "p_goal": None if self.p_goal is None else round(self.p_goal, 6),
+        """The CLI's JSON: {"q": {...}, "q_stderr": {...}, "p_goal_by_action": {...}, "best": ...,
+        "p_goal": ..., "plan": [...] or null, "seconds": ...}. A first action whose standard error or
+        p_goal the planner did not estimate has null there; "plan" is the best sequence of the
+        open-loop search, null for Algorithm 1 (which has none)."""
+        return {"q": {a: round(v, 6) for a, v in self.q.items()},
+                "q_stderr": {a: _rounded(self.q_stderr.get(a)) for a in self.q},
+                "p_goal_by_action": {a: _rounded(self.p_goal_by_action.get(a)) for a in self.q},
+                "best": self.best, "p_goal": _rounded(self.p_goal),
+                "plan": list(self.plan) if self.plan else None,
                 "seconds": round(self.seconds, 6)}
+
+
+def _rounded(v: float | None) -> float | None:
+    """A JSON number, or None for a value not estimated (missing or NaN: JSON has no NaN)."""
+    return None if v is None or not np.isfinite(v) else round(float(v), 6)
 
 
 def row_counts(mask: np.ndarray) -> np.ndarray:
@@ -219,7 +230,9 @@ def _keep(ps: ParticleSet, live: np.ndarray, mask: np.ndarray) -> tuple[Particle
 
 
 def q_table(result: PlanResult) -> str:
-    """The Q table as a person reads it: best first, with standard errors and p_goal."""
+    """The Q table as a person reads it: best first, with standard errors and p_goal. A row the
+    planner did not re-estimate (the open-loop search re-estimates its best sequences only) says
+    "not evaluated" across both cells; a single value not estimated is "-"."""
     if not result.q:
         return "no applicable action"
     p = result.p_goal_by_action
@@ -228,6 +241,11 @@ def q_table(result: PlanResult) -> str:
     lines = [f"{'action':<{width}}  {'Q':>7}  {'±se':>6}  {'p_goal':>6}", "-" * (width + 25)]
     for a in rows:
         mark = ("  sweeps a neighbour" if a in result.sweeping else "") + ("  <- best" if a == result.best else "")
-        pg = f"{p[a]:6.3f}" if a in p else f"{'-':>6}"
-        lines.append(f"{a:<{width}}  {result.q[a]:7.3f}  {result.q_stderr.get(a, float('nan')):6.3f}  {pg}{mark}")
+        se, pg = _rounded(result.q_stderr.get(a)), _rounded(p.get(a))
+        if se is None and pg is None:
+            cells = f"{'not evaluated':>14}"  # the width of both cells and the gap between them
+        else:
+            cells = (f"{se:6.3f}" if se is not None else f"{'-':>6}") + "  " + \
+                    (f"{pg:6.3f}" if pg is not None else f"{'-':>6}")
+        lines.append(f"{a:<{width}}  {result.q[a]:7.3f}  {cells}{mark}")
     return "\n".join(lines)

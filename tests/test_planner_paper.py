@@ -75,7 +75,8 @@ def test_cli_plan_json_and_table(tmp_path, capsys):
     f.write_text(json.dumps(PAPER))
     assert main(["plan", str(f), "--goal", "1", "--model", MODEL, "--episodes", "200", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out) == {"q", "best", "p_goal", "seconds"}
+    assert set(out) == {"q", "q_stderr", "p_goal_by_action", "best", "p_goal", "plan", "seconds"}
+    assert out["plan"] is None  # Algorithm 1 makes no sequence
     assert out["best"] in out["q"] and out["q"][out["best"]] == max(out["q"].values())
     assert 0.9 < out["p_goal"] <= 1.0 and out["seconds"] > 0
     assert main(["plan", str(f), "--goal", "1", "--model", MODEL, "--episodes", "200"]) == 0

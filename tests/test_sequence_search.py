@@ -114,6 +114,28 @@ def test_relaff_plan_search_prints_the_plan(tmp_path, capsys):
     assert "open-loop search" in out and "plan: " in out and "<- best" in out
 
 
+def test_relaff_plan_search_shows_the_plan_and_what_it_did_not_evaluate(tmp_path, capsys):
+    # three objects, goal 2: the search re-estimates the best first action's sequences only
+    scene = tmp_path / "s.json"
+    scene.write_text(json.dumps({"objects": [{"id": "o1", "model": "sprism_a", "x": -12, "y": 36},
+                                             {"id": "o2", "model": "bprism_a", "x": 2, "y": 48},
+                                             {"id": "o3", "model": "sprism_b", "x": 16, "y": 34}]}))
+    argv = ["plan", str(scene), "--goal", "2", "--planner", "search",
+            "--model", "tests/fixtures/planner/paper_model.dc"]
+    assert main(argv) == 0
+    lines = capsys.readouterr().out.splitlines()
+    rows = [x for x in lines if x.startswith(("tap(", "push("))]  # the Q table's rows
+    assert not any("nan" in x for x in rows) and any(x.split()[2:4] == ["not", "evaluated"] for x in rows)
+    plan_line = next(x for x in lines if x.startswith("plan: "))
+    assert main([*argv, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"{c} in the JSON"))
+    assert out["plan"] and out["plan"][0] == out["best"] and plan_line == "plan: " + " -> ".join(out["plan"])
+    assert set(out["q_stderr"]) == set(out["p_goal_by_action"]) == set(out["q"])
+    assert out["p_goal_by_action"][out["best"]] == out["p_goal"] and out["q_stderr"][out["best"]] is not None
+    skipped = [a for a, p in out["p_goal_by_action"].items() if p is None]
+    assert skipped and all(out["q_stderr"][a] is None for a in skipped)  # not evaluated: null, not NaN
+
+
 def test_relaff_scenes_solvable_keeps_scenes_the_robot_can_solve(tmp_path, capsys):
     out = tmp_path / "list.json"
     assert main(["scenes", "--goals", "2", "--objects", "2", "--configs", "2", "--solvable", "--out", str(out)]) == 0

@@ -24,7 +24,8 @@ def add_arguments(parser) -> None:
                         help="flat: the paper's Algorithm 1 (default); search: open-loop search over action sequences, "
                              "Q from each first action's best continuation (N_e does not apply)")
     parser.add_argument("--json", action="store_true",
-                        help='print {"q": {...}, "best": ..., "p_goal": ..., "seconds": ...}')
+                        help='print {"q": {...}, "q_stderr": {...}, "p_goal_by_action": {...}, "best": ..., '
+                             '"p_goal": ..., "plan": [...], "seconds": ...} (null: not evaluated)')
 
 
 def run(args) -> int:
