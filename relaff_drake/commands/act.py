@@ -8,7 +8,7 @@ import sys
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("scene", help="scene file (JSON, scene-format.md)")
+    parser.add_argument("scene", help="scene file (JSON, docs/scene-format.md)")
     parser.add_argument("--action", required=True, help='the action, e.g. "tap(o1,right,10)" or "push(o2,both,15)"')
     parser.add_argument("--json", action="store_true", help="print {action, before, after} as JSON")
     parser.add_argument("--meshcat", action="store_true",

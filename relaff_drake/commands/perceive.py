@@ -15,7 +15,7 @@ from relaff_drake.errors import UserError
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("scene", help="scene file (JSON, scene-format.md)")
+    parser.add_argument("scene", help="scene file (JSON, docs/scene-format.md)")
     parser.add_argument("--json", action="store_true",
                         help='print {"objects": [{"id", "shape_true", "shape_seen", "x_true", "y_true", '
                              '"x_seen", "y_seen", "size_seen", "flags"}]}')

@@ -10,7 +10,7 @@ from relaff_drake.evaluation.records import PLANNERS
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("scene", help="scene file (JSON, scene-format.md)")
+    parser.add_argument("scene", help="scene file (JSON, docs/scene-format.md)")
     parser.add_argument("--goal", type=int, default=None,
                         help="goal 1-4 of the goal library (default: the scene's own 'goal')")
     parser.add_argument("--goal-file", default=None, metavar="FILE.dc",

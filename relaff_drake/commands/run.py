@@ -13,7 +13,7 @@ from relaff_drake.evaluation.records import PLANNERS
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("scene", help="scene file (JSON, scene-format.md): the true start state")
+    parser.add_argument("scene", help="scene file (JSON, docs/scene-format.md): the true start state")
     goal = parser.add_mutually_exclusive_group()
     goal.add_argument("--goal", type=int, help="a goal of the library, 1-4 (default: the scene's own \"goal\")")
     goal.add_argument("--goal-file", metavar="FILE.dc", help="your own goal: a DC file defining goal:t")
