@@ -3,6 +3,7 @@
 Each render costs ~0.2-0.4 s; renders are shared by module-scoped fixtures.
 """
 
+import dataclasses
 import json
 import math
 
@@ -38,8 +39,15 @@ SPREAD = [
 ]
 
 
-def _perceive(scene_dict, colours=None):
+def _perceive(scene_dict, colours=None, same_colour=None):
     scene = parse_scene(scene_dict)
+    if same_colour is not None:
+        # A scene file cannot give two objects one hue (relaff_drake/scene.py refuses it, as
+        # docs/scene-format.md asks); the perceiver, told such colours directly, must still flag
+        # what it cannot tell apart. So those objects are painted one colour after parsing.
+        scene = dataclasses.replace(scene, objects=tuple(
+            dataclasses.replace(o, color=tuple(same_colour[o.id])) if o.id in same_colour else o
+            for o in scene.objects))
     images = camera_rig.render(scene)
     colours = colours or {o.id: o.color for o in scene.objects}
     return scene, images, StereoPerceiver(images.rig, colours).perceive(images.left_rgb, images.right_rgb)
@@ -128,10 +136,10 @@ def test_border_and_one_eye_objects_are_flagged():
 def test_touching_same_colour_objects_are_flagged_merged():
     red = [0.9, 0.1, 0.1]
     scene, _, result = _perceive({"objects": [
-        {"id": "a", "model": "sprism_a", "x": 0, "y": 40, "color": red},
-        {"id": "b", "model": "sprism_a", "x": 4, "y": 40, "color": red},
+        {"id": "a", "model": "sprism_a", "x": 0, "y": 40},
+        {"id": "b", "model": "sprism_a", "x": 4, "y": 40},
         {"id": "c", "model": "bprism_a", "x": -20, "y": 35},
-    ]})
+    ]}, same_colour={"a": red, "b": red})
     assert FLAG_MERGED in result.object("a").flags and FLAG_MERGED in result.object("b").flags
     # One region for both: one of them is reported there, the other missing; nothing is silent.
     assert sorted(result.object(i).x is None for i in "ab") == [False, True]
@@ -141,9 +149,9 @@ def test_touching_same_colour_objects_are_flagged_merged():
 def test_apart_same_colour_objects_are_both_found():
     red = [0.9, 0.1, 0.1]
     scene, _, result = _perceive({"objects": [
-        {"id": "a", "model": "sprism_a", "x": -15, "y": 40, "color": red},
-        {"id": "b", "model": "sprism_a", "x": 15, "y": 40, "color": red},
-    ]})
+        {"id": "a", "model": "sprism_a", "x": -15, "y": 40},
+        {"id": "b", "model": "sprism_a", "x": 15, "y": 40},
+    ]}, same_colour={"a": red, "b": red})
     seen = sorted((result.object(i).x for i in "ab"))
     assert seen == pytest.approx([-15, 15], abs=0.3)  # which id is which cannot be told by colour
     assert all(FLAG_MERGED not in result.object(i).flags for i in "ab")
