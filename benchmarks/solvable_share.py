@@ -40,7 +40,8 @@ AFFORDANCES = Path(__file__).resolve().parents[1] / "models" / "affordances"
 HAND_JUDGE = AFFORDANCES / "idealised_hand.dc"
 HAND_VAR = "stroke_var(0.6)."  # idealised_hand.dc's stroke variance, cm^2 (sd 0.77 cm)
 # how `relaff learn` comments a fitted clause of the acted-on object (the left arm's are mirrors)
-FITTED_MAIN = re.compile(r"% displ[XY] of the main (sprism|bprism): n=(\d+), \d+ parameters, ML fit, residual sd ([\d.]+) cm")
+FITTED_MAIN = re.compile(r"% displ[XY] of the main (sprism|bprism): n=(\d+), \d+ parameters, ML fit, "
+                         r"residual sd ([\d.]+) cm")
 
 
 def robot_stroke_sd(program: Path = AFFORDANCES / "default.dc") -> tuple[float, int]:
@@ -119,7 +120,8 @@ def report(args, model: str | None) -> int:
         total[s.goal, len(s.objects)] += 1
         for t_index in range(len(thresholds)):
             passed[s.goal, len(s.objects), t_index] += band[s.name] <= t_index
-    judge = f"idealised_hand.dc, strokes N(0, {args.stroke_sd:g}^2 cm^2)" if args.stroke_sd else model or "the shipped program"
+    judge = (f"idealised_hand.dc, strokes N(0, {args.stroke_sd:g}^2 cm^2)" if args.stroke_sd
+             else model or "the shipped program")
     start = f"a belief of sd {args.belief_sd:g} cm around each centre" if args.belief_sd else "the exact scene"
     print(f"{args.scenes}: plans of <= {args.max_actions} actions on {judge}, "
           f"from {start} ({time.monotonic() - t0:.0f} s)\n")

@@ -53,8 +53,8 @@ def colour_classes(colours: dict[str, tuple[float, float, float]]) -> dict[str, 
     for oid, rgb in colours.items():
         h, s, v = colorsys.rgb_to_hsv(*rgb)
         if s < MIN_SEGMENTABLE_SATURATION or v < MIN_SEGMENTABLE_VALUE:
-            raise ValueError(f"object {oid!r}: colour {list(rgb)} is too grey or dark to segment "
-                             f"(needs HSV saturation >= {MIN_SEGMENTABLE_SATURATION} and value >= {MIN_SEGMENTABLE_VALUE})")
+            raise ValueError(f"object {oid!r}: colour {list(rgb)} is too grey or dark to segment (needs HSV "
+                             f"saturation >= {MIN_SEGMENTABLE_SATURATION} and value >= {MIN_SEGMENTABLE_VALUE})")
         hues[oid] = (h * 360.0, s)
     classes = {}
     for oid, (h, s) in hues.items():
