@@ -107,3 +107,21 @@ def test_eval_with_a_users_loop_then_report(scene_list, tmp_path, capsys):
     assert f"| `clean` | `{scene_list}` | physics |" in text  # the runs at a glance name each run's list
     assert text.count("![Figure 13") == 3 and (tmp_path / "docs" / "results_figures" / "faults.png").exists()
     assert main(["report", str(tmp_path / "nothing"), "--out", str(page)]) == 2
+
+
+@pytest.mark.parametrize("command", ["scenes", "learn", "report"])
+def test_an_out_path_through_a_file_is_one_line_before_the_work(tmp_path, capsys, command):
+    # The folder of --out is made (or refused) first: scenes --solvable draws for minutes and
+    # learn fits for seconds before they write, and a path through a file ended in a traceback.
+    blocked = tmp_path / "a_file"
+    blocked.write_text("")
+    out = str(blocked / "x.out")
+    argv = {"scenes": ["scenes", "--goals", "1", "--objects", "2", "--configs", "1"],
+            "learn": ["learn", str(tmp_path / "no_such.csv")],  # refused before the data is read
+            "report": ["report", str(tmp_path / "no_such_run")]}[command]
+    assert main([*argv, "--out", out]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"--out {out}: {blocked} is a file, not a folder" in err
+    if command == "scenes":  # and a folder that does not exist yet is made
+        fresh = tmp_path / "new" / "deeper" / "list.json"
+        assert main([*argv, "--out", str(fresh)]) == 0 and fresh.exists()

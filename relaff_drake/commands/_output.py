@@ -1,6 +1,6 @@
-"""Output files of the commands that write one at the end of a run (act, run, demo: --record;
-reach: --png): the file's folder is made before the run, as perceive, scenes, learn and report make
-theirs, so a long run never ends in a traceback when it comes to write.
+"""Output files of the commands that write one at the end of their work (act, run, demo: --record;
+reach: --png; scenes, learn, report: --out): the file's folder is made before the work, so a long
+run never ends in a traceback when it comes to write.
 """
 
 from __future__ import annotations

@@ -27,6 +27,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    from relaff_drake.commands._output import prepare_output
     from relaff_drake.learning.dcwriter import write_program
     from relaff_drake.learning.model import DEFAULT_MOVED_CM, OWN, learn
     from relaff_drake.learning.schema import read_exploration_csv
@@ -34,6 +35,7 @@ def run(args) -> int:
     moved = DEFAULT_MOVED_CM if args.moved_cm is None else args.moved_cm
     if not moved > 0:
         raise UserError(f"--moved-cm must be positive, got {moved:g}")
+    prepare_output(args.out, "--out")
     rows = read_exploration_csv(args.data)
     if not rows:
         raise UserError(f"{args.data}: no rows to learn from")

@@ -9,8 +9,10 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    from relaff_drake.commands._output import prepare_output
     from relaff_drake.evaluation.results_doc import write_results_doc
 
+    prepare_output(args.out, "--out")
     out = write_results_doc(args.dirs, args.out, argv=["relaff", "report", *args.dirs, "--out", args.out])
     print(f"wrote {out}")
     return 0

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections import defaultdict
-from pathlib import Path
 
 import numpy as np
 
@@ -126,6 +125,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    from relaff_drake.commands._output import prepare_output
     from relaff_drake.evaluation.scenegen import GenerationSpec, generate_scenes
     from relaff_drake.scene import load_scene_list, save_scene_list
 
@@ -136,11 +136,10 @@ def run(args) -> int:
         raise UserError(f"--solvable-p must be in (0, 1], got {args.solvable_p}")
     if not args.solvable_belief_sd >= 0.0:
         raise UserError(f"--solvable-belief-sd must be 0 or more (cm), got {args.solvable_belief_sd}")
+    out = prepare_output(args.out, "--out")  # before the draws, which --solvable makes take minutes
     reach = load_arm_reach() if args.reachable or args.solvable else None
     solvable = load_solvable(spec, args.model, args.solvable_p, args.solvable_belief_sd) if args.solvable else None
     made = generate_scenes(spec, reach, solvable, progress=solvable is not None)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     save_scene_list([s for s, _ in made], out)
     load_scene_list(out)  # what we wrote reads back under the contract
     counts = defaultdict(list)
