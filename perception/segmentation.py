@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from relaff_drake.catalogue import MIN_HUE_SEPARATION_DEG, MIN_SEGMENTABLE_SATURATION, MIN_SEGMENTABLE_VALUE
+from relaff_drake.catalogue import (MIN_HUE_SEPARATION_DEG, MIN_SEGMENTABLE_SATURATION, MIN_SEGMENTABLE_VALUE,
+                                    hue_distance)
 
 MAX_HUE_TOL_DEG = 12.0     # widest hue band accepted around an object's hue
 MIN_SATURATION = 0.35      # the table and the background are below this
@@ -30,15 +31,6 @@ class ColourClass:
     hue_deg: float
     tol_deg: float
     min_s: float
-
-
-def hue_deg(rgb) -> float:
-    return colorsys.rgb_to_hsv(*rgb)[0] * 360.0
-
-
-def hue_distance(a: float, b: float) -> float:
-    d = abs(a - b) % 360.0
-    return min(d, 360.0 - d)
 
 
 def colour_classes(colours: dict[str, tuple[float, float, float]]) -> dict[str, ColourClass]:

@@ -50,6 +50,17 @@ MIN_SEGMENTABLE_SATURATION = 0.4
 MIN_SEGMENTABLE_VALUE = 0.2
 MIN_HUE_SEPARATION_DEG = 8.0
 
+
+def hue_deg(rgb) -> float:
+    """An RGB colour's HSV hue, degrees in [0, 360)."""
+    return colorsys.rgb_to_hsv(*rgb)[0] * 360.0
+
+
+def hue_distance(a: float, b: float) -> float:
+    """How far apart two hues are around the colour wheel, degrees in [0, 180]."""
+    d = abs(a - b) % 360.0
+    return min(d, 360.0 - d)
+
 # Hues ordered so that the first few objects of a scene are as far apart in hue as possible
 # (colour segmentation needs MIN_HUE_SEPARATION_DEG). Red-ish hues near the table's
 # wood colour are avoided. 18 entries, none closer than 15 degrees to another.

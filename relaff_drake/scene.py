@@ -18,7 +18,8 @@ import numpy as np
 
 from relaff_drake.errors import UserError
 from relaff_drake.catalogue import (CATALOGUE, MIN_HUE_SEPARATION_DEG, MIN_SEGMENTABLE_SATURATION,
-                                    MIN_SEGMENTABLE_VALUE, TABLE_X_CM, TABLE_Y_CM, palette_color)
+                                    MIN_SEGMENTABLE_VALUE, TABLE_X_CM, TABLE_Y_CM, hue_deg, hue_distance,
+                                    palette_color)
 
 ID_PATTERN = re.compile(r"^[a-z][a-z0-9_]*$")
 GOALS = (1, 2, 3, 4)
@@ -199,7 +200,7 @@ def parse_scene(data, source: str = "<scene>") -> Scene:
 
     for i, a in enumerate(objects):  # perception tells the objects apart by colour alone
         for b in objects[i + 1:]:
-            apart = _hue_distance_deg(a.color, b.color)
+            apart = hue_distance(hue_deg(a.color), hue_deg(b.color))
             if apart < MIN_HUE_SEPARATION_DEG:
                 raise SceneError(f"{source}: object {b.id!r}: its color {list(b.color)} is {apart:.1f} degrees of hue "
                                  f"from object {a.id!r}'s {list(a.color)}; colour segmentation needs "
@@ -219,11 +220,6 @@ def parse_scene(data, source: str = "<scene>") -> Scene:
             if depth > OVERLAP_TOLERANCE_CM:
                 raise SceneError(f"{source}: object {b.id!r}: overlaps object {a.id!r} by {depth:.2f} cm")
     return Scene(tuple(objects), goal, name, source)
-
-
-def _hue_distance_deg(a, b) -> float:
-    d = abs(colorsys.rgb_to_hsv(*a)[0] - colorsys.rgb_to_hsv(*b)[0]) * 360.0
-    return min(d, 360.0 - d)
 
 
 def _read_json(path: Path):
