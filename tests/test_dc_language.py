@@ -61,6 +61,19 @@ def test_program_checks(text, msg):
         VectorEngine(Program.from_text(text))
 
 
+def test_a_predicate_nothing_defines_is_its_own_error_kind():
+    # Callers (relaff query's --scene hint) tell a missing fact by its kind and name, not the wording.
+    from relaff_drake.dc import UndefinedPredicate
+
+    for text, name in (("a := b.", "b/0"), ("x:0 ~ val(1). y:t+1 ~ val(1) := z(o1):t.", "z/1")):
+        with pytest.raises(UndefinedPredicate) as info:
+            VectorEngine(Program.from_text(text))
+        assert info.value.predicate == name
+    with pytest.raises(DCError, match=r"defined without time") as info:  # defined, but used with a time
+        VectorEngine(Program.from_text("b. x:0 ~ val(1). y:t+1 ~ val(1) := b:t."))
+    assert not isinstance(info.value, UndefinedPredicate)
+
+
 def test_unbound_variable_in_arithmetic():
     p = Program.from_text("x ~ val(Y) := Y is Z + 1.", "u.dc")
     for make in (VectorEngine, ReferenceEngine):

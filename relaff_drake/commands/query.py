@@ -46,9 +46,10 @@ def load_program(args):
 def scene_hint(args, error: UserError) -> UserError:
     """``error``, with a hint to give --scene when none was given and the error is that a scene's
     fact is undefined (so it does not read as if the program file were broken)."""
-    missing = [p for p in SCENE_FACTS if f"unknown predicate {p} (no clause defines it)" in str(error)]
-    if args.scene is None and missing:
-        return UserError(f"{error}; {missing[0]} comes from a scene: give --scene SCENE.json")
+    from relaff_drake.dc import UndefinedPredicate
+
+    if args.scene is None and isinstance(error, UndefinedPredicate) and error.predicate in SCENE_FACTS:
+        return UserError(f"{error}; {error.predicate} comes from a scene: give --scene SCENE.json")
     return error
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from relaff_drake.dc.errors import DCError
+from relaff_drake.dc.errors import DCError, UndefinedPredicate
 from relaff_drake.dc.program import BUILTINS, Clause, Program, literal_time
 from relaff_drake.dc.terms import Atom, Struct, Var, functor_key
 
@@ -124,24 +124,26 @@ def check_use(a: Analysis, kind, term, time, allowed, where, head_time) -> None:
         if key == ("action", 1):
             return
         if key not in a.static:
-            raise DCError(f"{where}: unknown predicate {_name(key)}" + _hint(a, key))
+            raise _unknown(a, key, f"{where}: unknown predicate {_name(key)}")
         if kind == "value" and key not in a.static_rv:
             raise DCError(f"{where}: {term} ~= ... but {_name(key)} is not a random variable "
                           f"(no distributional clause defines it)")
     else:
         if not a.timed_defined(key):
-            raise DCError(f"{where}: unknown predicate {_name(key)}:{time}" + _hint(a, key))
+            raise _unknown(a, key, f"{where}: unknown predicate {_name(key)}:{time}")
         if kind == "value" and key not in a.timed_rv:
             raise DCError(f"{where}: {term}:{time} ~= ... but {_name(key)} is not a random variable "
                           f"(no distributional clause defines it)")
 
 
-def _hint(a: Analysis, key) -> str:
+def _unknown(a: Analysis, key, message: str) -> DCError:
+    """The error for a use of ``key`` that nothing defines as used: defined only with (or only
+    without) a time is a DCError saying so; defined nowhere is an UndefinedPredicate."""
     if key in a.static:
-        return " with a time (it is defined without time)"
+        return DCError(message + " with a time (it is defined without time)")
     if a.timed_defined(key):
-        return " without time (it is defined with a time suffix)"
-    return " (no clause defines it)"
+        return DCError(message + " without time (it is defined with a time suffix)")
+    return UndefinedPredicate(message + " (no clause defines it)", _name(key))
 
 
 def _stratify(a: Analysis) -> None:

@@ -11,6 +11,17 @@ class DCSyntaxError(DCError):
     """The text does not parse; the message names file:line:column and what was expected."""
 
 
+class UndefinedPredicate(DCError):
+    """A goal calls a predicate that no clause, fact or built-in defines.
+
+    ``predicate`` is its name/arity ("object/1"), so that callers can tell a missing scene fact
+    from a broken program without reading the message."""
+
+    def __init__(self, message: str, predicate: str):
+        super().__init__(message)
+        self.predicate = predicate
+
+
 class VectorizeError(DCError):
     """A program (or query) that the vectorised engine cannot run; the message says why.
 
