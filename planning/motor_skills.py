@@ -92,6 +92,10 @@ MAX_KNOT_JUMP_RAD = 0.5
 # that the paddle's lower edge meets a box face along a level line (a sloping edge strikes with one
 # corner).
 POSITION_TOL_M = 0.002
+# Each knot of a stroke is solved from the one before, so with a box centred on its target the
+# contact point settles on the box's near side: every stroke ended 2 mm short of its end. A
+# stroke's box therefore lies ahead of its target along the stroke (ArmIK.solve's ``lead``): the
+# contact point reaches the target, and may pass it by at most 2 * POSITION_TOL_M.
 NORMAL_CONE_DEG = 30.0
 NORMAL_SIDEWAYS_DEG = 5.0
 # A tap's face tilted downwards (its normal below the horizontal) meets the box with its upper edge,
@@ -100,8 +104,11 @@ NORMAL_SIDEWAYS_DEG = 5.0
 # normal at most this far below the horizontal (a level face, or one whose lower edge leads), and
 # only where no such posture exists takes the whole cone: the action space stays the same. With it
 # none of 64 taps tipped a box (benchmarks/tap_tipping.py, which prints each tap's normal). At the
-# cells where IK falls back (2-3 in 16, e.g. the far reach) a tap can still tip one.
-TAP_MAX_DOWN_TILT_DEG = 5.0
+# cells where IK falls back (2-3 in 16, e.g. the far reach) a tap can still tip one. The limit was
+# 5 degrees until issue 7's session 17: IK sat at it, the narrow box leaned 5 degrees against the
+# paddle and fell back when the stroke ended, and taps carried their box 0.4 cm short. With 0 they
+# carry it 0.2-0.3 cm further and tip none either.
+TAP_MAX_DOWN_TILT_DEG = 0.0
 # The finger axis's angle from straight down (deg) in each mode, tried in this order: "down" first,
 # as a hanging paddle covers 2 x 6 cm of table and a level one 2 x 14 cm (less likely to land on a
 # neighbour).
@@ -434,7 +441,7 @@ class ArmIK:
 
     def solve(self, arm: str, kind: str | None, p_WC: np.ndarray, d_W: np.ndarray | None,
               q_seed: np.ndarray, restarts: int = IK_RESTARTS, finger_mode: str | None = None,
-              behind: Sequence[tuple[np.ndarray, float]] = ()) -> np.ndarray | None:
+              behind: Sequence[tuple[np.ndarray, float]] = (), lead: bool = False) -> np.ndarray | None:
         """Joint angles putting ``arm``'s contact point at p_WC with its ``kind`` face towards d_W.
 
         The other arm keeps its angles from ``q_seed``; the solution stays close to ``q_seed``.
@@ -448,6 +455,8 @@ class ArmIK:
             finger_mode: "level" | "down" (FINGER_MODES), or None to try both.
             behind: planes (u_W, limit): every paddle corner c keeps c . u_W <= limit (m), i.e.
                 stays behind each vertical plane across its horizontal unit vector u_W.
+            lead: the contact point may lead p_WC along d_W by up to 2 * POSITION_TOL_M but never
+                lag it (a stroke's knots: see STROKE_LEAD).
         Returns:
             14 joint angles, or None when no solution was found.
         """
@@ -458,7 +467,7 @@ class ArmIK:
         mine = self.arm_index[arm]
         for max_down_tilt_deg in tilts:
             for mode in modes:
-                prog, q = self._program(arm, kind, p_WC, d_W, q_seed, mode, behind, max_down_tilt_deg)
+                prog, q = self._program(arm, kind, p_WC, d_W, q_seed, mode, behind, max_down_tilt_deg, lead)
                 for attempt in range(1 + restarts):
                     guess = np.array(q_seed, dtype=float)
                     if attempt > 0:
@@ -469,7 +478,7 @@ class ArmIK:
                         return result.GetSolution(q)
         return None
 
-    def _program(self, arm, kind, p_WC, d_W, q_seed, mode, behind=(), max_down_tilt_deg=None):
+    def _program(self, arm, kind, p_WC, d_W, q_seed, mode, behind=(), max_down_tilt_deg=None, lead=False):
         from pydrake.math import RigidTransform, RotationMatrix
         from pydrake.multibody.inverse_kinematics import InverseKinematics
 
@@ -478,7 +487,8 @@ class ArmIK:
         H = self.hand_frame[arm]
         W = self.plant.world_frame()
         p_HC = R.contact_point_H(arm, kind or "tap")
-        ik.AddPositionConstraint(H, p_HC, W, p_WC - POSITION_TOL_M, p_WC + POSITION_TOL_M)
+        centre_W = p_WC + POSITION_TOL_M * d_W if (lead and d_W is not None) else p_WC
+        ik.AddPositionConstraint(H, p_HC, W, centre_W - POSITION_TOL_M, centre_W + POSITION_TOL_M)
         if d_W is not None:
             n_H = R.contact_normal_H(arm, kind)
             ik.AddAngleBetweenVectorsConstraint(W, d_W, H, n_H, 0.0, math.radians(NORMAL_CONE_DEG))
@@ -533,12 +543,13 @@ class MotorSkills:
 
     def _line(self, strokes: list[HandStroke], starts: dict, ends: dict, q0: np.ndarray,
               duration: float, name: str, guarded: bool, allow_short: bool = False,
-              keep_face: bool = True, behind: dict | None = None) -> tuple[Segment, bool]:
+              keep_face: bool = True, behind: dict | None = None, lead: bool = False) -> tuple[Segment, bool]:
         """Straight Cartesian lines of every stroke's hand from starts[arm] to ends[arm] (world).
 
         With ``allow_short`` a line that leaves the arm's reach ends at its last reachable knot
         (the flag returned says so); ``keep_face`` keeps the action's face orientation;
-        ``behind[arm]``: planes that hand's paddle keeps behind (ArmIK.solve).
+        ``behind[arm]``: planes that hand's paddle keeps behind; ``lead``: each knot's contact
+        point at or ahead of its target along the stroke, never behind it (ArmIK.solve).
         """
         behind = behind or {}
         length = max(float(np.linalg.norm(ends[s.arm] - starts[s.arm])) for s in strokes)
@@ -553,9 +564,9 @@ class MotorSkills:
                 p = starts[s.arm] + (ends[s.arm] - starts[s.arm]) * sv
                 planes = behind.get(s.arm, ())
                 sol = self.ik.solve(s.arm, s.kind, p, s.direction_W if keep_face else None, q, restarts=1,
-                                    finger_mode=modes[s.arm], behind=planes)
+                                    finger_mode=modes[s.arm], behind=planes, lead=lead)
                 if sol is None and keep_face:
-                    sol = self._from_map(s, p, q, planes)
+                    sol = self._from_map(s, p, q, planes, lead)
                 if sol is None:
                     if allow_short:
                         return Segment(name, np.array(times), np.array(knots), guarded), True
@@ -568,7 +579,7 @@ class MotorSkills:
         return Segment(name, np.array(times), np.array(knots), guarded), False
 
     def _from_map(self, s: HandStroke, p_W: np.ndarray, q: np.ndarray,
-                  behind: Sequence[tuple[np.ndarray, float]] = ()) -> np.ndarray | None:
+                  behind: Sequence[tuple[np.ndarray, float]] = (), lead: bool = False) -> np.ndarray | None:
         """IK at p_W started from the reachability map's posture there; refused if it jumps."""
         from planning.reachability import seed_posture
 
@@ -577,7 +588,7 @@ class MotorSkills:
             return None
         guess = q.copy()
         guess[self.ik.arm_index[s.arm]] = seed7
-        sol = self.ik.solve(s.arm, s.kind, p_W, s.direction_W, guess, restarts=0, behind=behind)
+        sol = self.ik.solve(s.arm, s.kind, p_W, s.direction_W, guess, restarts=0, behind=behind, lead=lead)
         if sol is None or np.max(np.abs(sol - q)) > MAX_KNOT_JUMP_RAD:
             return None
         return sol
@@ -614,7 +625,8 @@ class MotorSkills:
             if sol is None:
                 continue
             first = first if first is not None else sol
-            if self.ik.solve(s.arm, s.kind, s.end_W, s.direction_W, sol, restarts=2, finger_mode=mode) is not None:
+            if self.ik.solve(s.arm, s.kind, s.end_W, s.direction_W, sol, restarts=2, finger_mode=mode,
+                             lead=True) is not None:
                 return sol
         return first
 
@@ -814,7 +826,7 @@ class MotorSkills:
         D = max(s.distance_m for s in strokes)  # the stroke's speed whatever its gap
         stroke, short = self._line(strokes, starts, {s.arm: s.end_W for s in strokes}, q,
                                    max(MIN_SEGMENT_S, 1.5 * D / STROKE_SPEED_M_S), "stroke",
-                                   guarded=False, allow_short=True)
+                                   guarded=False, allow_short=True, lead=True)
         if short:
             notes.append(STROKE_CUT_SHORT)
         segments.append(stroke)

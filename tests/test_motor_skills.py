@@ -274,10 +274,11 @@ def test_the_way_to_the_pre_action_pose_keeps_off_the_neighbours(skills):
 def test_a_tap_comes_straight_down_where_coming_from_behind_would_brush_a_neighbour(skills):
     # The physics evaluation's g2_n6_c06: tapping o5 with the right arm, the paddle coming down from
     # 3 cm behind the pre-action pose brushed the top of o4, 7.4 cm off o5's face on that side. Since
-    # a tap's face is kept level (TAP_MAX_DOWN_TILT_DEG) that o4 is clear; 1.5 cm nearer it is not.
+    # a tap's face is kept level (TAP_MAX_DOWN_TILT_DEG) that o4 is clear; 2 cm nearer, as here,
+    # it is not.
     action = parse_action("tap(o5,right,10)")
     o5 = M.ObjectBelief(-16.6, 34.9, 0.0, (4.0, 9.0, 7.5))
-    o4 = M.ObjectBelief(-26.5, 35.9, 0.0, (4.0, 14.5, 9.0))
+    o4 = M.ObjectBelief(-26.0, 35.9, 0.0, (4.0, 14.5, 9.0))
     (stroke,) = M.hand_strokes(action, o5)
     o4_box = (M.BoxObstacle.from_belief(o4, margin_m=0.0),)
 
