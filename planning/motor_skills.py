@@ -95,7 +95,8 @@ POSITION_TOL_M = 0.002
 # Each knot of a stroke is solved from the one before, so with a box centred on its target the
 # contact point settles on the box's near side: every stroke ended 2 mm short of its end. A
 # stroke's box therefore lies ahead of its target along the stroke (ArmIK.solve's ``lead``): the
-# contact point reaches the target, and may pass it by at most 2 * POSITION_TOL_M.
+# contact point reaches the target, and may pass it by at most 2 * POSITION_TOL_M. At the edge of
+# the arm's reach, where it cannot, the centred box is taken (the action space is unchanged).
 NORMAL_CONE_DEG = 30.0
 NORMAL_SIDEWAYS_DEG = 5.0
 # A tap's face tilted downwards (its normal below the horizontal) meets the box with its upper edge,
@@ -455,8 +456,9 @@ class ArmIK:
             finger_mode: "level" | "down" (FINGER_MODES), or None to try both.
             behind: planes (u_W, limit): every paddle corner c keeps c . u_W <= limit (m), i.e.
                 stays behind each vertical plane across its horizontal unit vector u_W.
-            lead: the contact point may lead p_WC along d_W by up to 2 * POSITION_TOL_M but never
-                lag it (a stroke's knots: see STROKE_LEAD).
+            lead: the contact point may lead p_WC along d_W by up to 2 * POSITION_TOL_M but not
+                lag it (a stroke's knots, see POSITION_TOL_M); where no posture does, the box
+                centred on p_WC.
         Returns:
             14 joint angles, or None when no solution was found.
         """
@@ -464,10 +466,13 @@ class ArmIK:
 
         modes = [None] if d_W is None else ([finger_mode] if finger_mode else list(FINGER_MODES))
         tilts = [TAP_MAX_DOWN_TILT_DEG, None] if (d_W is not None and kind == "tap") else [None]
+        # Where the arm cannot lead its target (the edge of its reach) the centred box is taken, as
+        # the tilt limit falls back on the cone: either way the action space stays the same.
+        leads = [True, False] if (lead and d_W is not None) else [False]
         mine = self.arm_index[arm]
-        for max_down_tilt_deg in tilts:
+        for max_down_tilt_deg, lead_box in itertools.product(tilts, leads):  # a level palm first
             for mode in modes:
-                prog, q = self._program(arm, kind, p_WC, d_W, q_seed, mode, behind, max_down_tilt_deg, lead)
+                prog, q = self._program(arm, kind, p_WC, d_W, q_seed, mode, behind, max_down_tilt_deg, lead_box)
                 for attempt in range(1 + restarts):
                     guess = np.array(q_seed, dtype=float)
                     if attempt > 0:
@@ -625,8 +630,7 @@ class MotorSkills:
             if sol is None:
                 continue
             first = first if first is not None else sol
-            if self.ik.solve(s.arm, s.kind, s.end_W, s.direction_W, sol, restarts=2, finger_mode=mode,
-                             lead=True) is not None:
+            if self.ik.solve(s.arm, s.kind, s.end_W, s.direction_W, sol, restarts=2, finger_mode=mode) is not None:
                 return sol
         return first
 
