@@ -127,11 +127,30 @@ def test_plan_has_the_four_phases_and_a_straight_stroke(skills):
     np.testing.assert_allclose(traj.EvalDerivative(traj.end_time(), 1).ravel(), 0, atol=1e-9)
 
 
+def test_a_stroke_reaches_its_end_not_the_ik_tolerance_short_of_it(skills):
+    # Each knot of a stroke is solved from the one before: with the IK's box centred on the target,
+    # the contact point settled on its near side and every stroke ended 2 mm short. Now it ends at
+    # its end or up to 2 * POSITION_TOL_M past it.
+    cases = [("tap(o1,right,10)", (0.0, 40.0)), ("tap(o1,left,10)", (0.0, 40.0)), ("push(o1,right,15)", (0.0, 35.0))]
+    for text, (x, y) in cases:
+        action = parse_action(text)
+        b = M.ObjectBelief(x, y, 0.0, SPRISM)
+        plan = skills.plan(action, b, skills.q_home)
+        (s,) = M.hand_strokes(action, b)
+        end = skills.ik.contact_point_W(action.arm, action.kind, next(g for g in plan.segments if g.name == "stroke").knots[-1])
+        assert -1e-4 < (end - s.end_W) @ s.direction_W < 2 * M.POSITION_TOL_M + 1e-4, text
+    # Exploration's episode 374: this tap ends 10.8 cm across the midline, where the right arm
+    # reaches its end but not 2 mm past it. The stroke is still made in full (the centred box).
+    b = M.ObjectBelief(4.81, 45.07, 0.0, CATALOGUE["sprism_b"].size_cm)
+    plan = skills.plan(parse_action("tap(o1,right,10)"), b, skills.q_home)
+    assert M.STROKE_CUT_SHORT not in plan.notes
+
+
 def test_a_tap_strikes_with_its_face_level_or_lower_edge_first(skills):
     # A big prism far out mid-table (table (-14, 50) cm), where the first posture IK found for the
     # right arm's 20 cm tap had the palm's normal 26 degrees down: its upper edge struck the top of
-    # the 8 cm slab and tipped it over. Now every knot of the stroke keeps the normal within
-    # 5 degrees (TAP_MAX_DOWN_TILT_DEG) of the horizontal (tilted up is allowed: the lower edge leads).
+    # the 8 cm slab and tipped it over. Now no knot of the stroke has the normal below the
+    # horizontal (TAP_MAX_DOWN_TILT_DEG = 0; tilted up is allowed: the lower edge leads).
     b = M.ObjectBelief(-14.0, 50.0, 0.0, CATALOGUE["bprism_b"].size_cm)
     plan = skills.plan(parse_action("tap(o1,right,20)"), b, skills.q_home)
     stroke = next(s for s in plan.segments if s.name == "stroke")
@@ -140,7 +159,7 @@ def test_a_tap_strikes_with_its_face_level_or_lower_edge_first(skills):
         ik.plant.SetPositions(ik.context, q)
         Rm = ik.plant.CalcRelativeTransform(ik.context, ik.plant.world_frame(), ik.hand_frame["right"]).rotation().matrix()
         n = Rm @ R.contact_normal_H("right", "tap")
-        assert n[2] >= -math.sin(math.radians(5.5)), n
+        assert n[2] >= -math.sin(math.radians(M.TAP_MAX_DOWN_TILT_DEG + 0.5)), n
 
 
 def test_a_20cm_tap_of_a_big_prism_far_out_leaves_it_upright():
