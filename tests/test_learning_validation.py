@@ -72,6 +72,20 @@ def test_validate_command_reports_metrics_and_plots(learned, tmp_path, capsys):
     assert (tmp_path / "png" / "validate_tap_10_right.png").stat().st_size > 1000
 
 
+def test_plot_draws_a_prediction_whose_mean_lies_outside_its_interval(tmp_path):
+    # A secondary that moves 10 cm in 2% of the samples and stays put otherwise: its mean (0.2)
+    # lies above its 95% interval [0, 0]. Error bars about the mean cannot draw that (matplotlib
+    # refused: the shipped program's validation crashed on such a held-out row).
+    from relaff_drake.learning.validation import EFFECTS, Predictions, plot
+
+    row = synthetic_rows(TAP10, 1, seed=16)[0]
+    two_regions = np.where(np.arange(1000) < 20, 10.0, 0.0)[None, :]
+    samples = {e: (two_regions if e == "displX_sec" else np.zeros((1, 1000))) for e in EFFECTS}
+    pred = Predictions([row], samples, {e: np.zeros(1) for e in EFFECTS})
+    (path,) = plot(pred, tmp_path)
+    assert path.name == "validate_tap_10_right.png" and path.stat().st_size > 1000
+
+
 def test_metrics_flag_a_wrong_model(learned, tmp_path):
     # A model learned from other data (displacements doubled) must score worse on the same rows.
     d, _ = learned

@@ -239,7 +239,10 @@ def plot(pred: Predictions, out_dir: str | Path) -> list[Path]:
             s, o = pred.samples[e][m], pred.observed[e][m]
             mean = s.mean(axis=1)
             lo, hi = np.quantile(s, [0.025, 0.975], axis=1)
-            ax.errorbar(o, mean, yerr=[mean - lo, hi - mean], fmt="o", ms=3, alpha=0.7, elinewidth=0.8)
+            # The interval as its own line, not error bars about the mean: a two-region prediction
+            # (the secondary moved or not) can have its mean outside its own 95% interval.
+            ax.vlines(o, lo, hi, lw=0.8, alpha=0.7)
+            ax.plot(o, mean, "o", ms=3, alpha=0.7)
             lim = [min(o.min(), lo.min()) - 1, max(o.max(), hi.max()) + 1]
             ax.plot(lim, lim, "k--", lw=0.8)
             ax.set_title(e)
