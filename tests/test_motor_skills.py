@@ -137,7 +137,8 @@ def test_a_stroke_reaches_its_end_not_the_ik_tolerance_short_of_it(skills):
         b = M.ObjectBelief(x, y, 0.0, SPRISM)
         plan = skills.plan(action, b, skills.q_home)
         (s,) = M.hand_strokes(action, b)
-        end = skills.ik.contact_point_W(action.arm, action.kind, next(g for g in plan.segments if g.name == "stroke").knots[-1])
+        stroke = next(g for g in plan.segments if g.name == "stroke")
+        end = skills.ik.contact_point_W(action.arm, action.kind, stroke.knots[-1])
         assert -1e-4 < (end - s.end_W) @ s.direction_W < 2 * M.POSITION_TOL_M + 1e-4, text
     # Exploration's episode 374: this tap ends 10.8 cm across the midline, where the right arm
     # reaches its end but not 2 mm past it. The stroke is still made in full (the centred box).

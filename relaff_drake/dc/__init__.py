@@ -12,4 +12,5 @@ from relaff_drake.dc.reference import ReferenceEngine
 from relaff_drake.dc.vectorized import ParticleSet, VectorEngine
 
 __all__ = ["Program", "VectorEngine", "ReferenceEngine", "ParticleSet", "probability", "expectation",
-           "register_predicate", "PredicateRegistry", "REGISTRY", "DCError", "DCSyntaxError", "UndefinedPredicate", "VectorizeError"]
+           "register_predicate", "PredicateRegistry", "REGISTRY", "DCError", "DCSyntaxError", "UndefinedPredicate",
+           "VectorizeError"]
