@@ -15,7 +15,8 @@ next one but not that; ...; none). Run on a list made without --solvable (e.g. `
 for, and how the loop does on the others.
 
 `--stroke-sd CM` judges with models/affordances/idealised_hand.dc, its strokes scattered N(0, CM^2)
-along and across (the file's own is 0.77 cm, the robot's, which it prints; `--model
+along and across (the file's own is 0.77 cm, the robot's when the list was drawn; it prints the
+shipped program's; `--model
 models/affordances/idealised.dc` is the exact hand): how many scenes of a list count on a move a
 few millimetres from a neighbour or from a goal's line, for a hand of each precision.
 """
