@@ -93,14 +93,16 @@ def test_lower_friction_makes_the_same_tap_slide_further():  # ~3 s
     sc = scene(("o1", "sprism_a", 0, 40))
     action = parse_action("tap(o1,right,10)")
     slid = {}
-    for f in (0.5, 1.0, 1.5):
+    for f in (0.05, 1.0, 1.9):
         out = simulate_action(sc, action, scenario=StationScenario(sc, friction_factors={"o1": f}))
         slid[f] = float(np.hypot(*out.displacement("o1")))
-    # Measured: 8.3 / 7.0 / 7.0 cm. The paddle carries the box to the stroke's end at normal
-    # friction already (it decelerates more gently than friction stops the box), so more friction
-    # cannot shorten the slide much; less lets the box run on past the hand.
-    assert slid[0.5] > slid[1.0] + 0.5, slid
-    assert slid[1.5] < slid[1.0] + 0.2, slid
+    # Measured: 8.16 / 7.97 / 7.91 cm. The level paddle carries the box to the stroke's end and
+    # decelerates more gently than friction stops it, at a twentieth of its friction too, so the
+    # factor shows only as a few millimetres of run-on. (With the palm tilted 5 degrees down, until
+    # issue 7's session 17, the leaning box fell back by as much as friction let it: 8.3 / 7.0 / 7.0
+    # at factors 0.5 / 1 / 1.5.)
+    assert slid[0.05] > slid[1.0] + 0.1, slid
+    assert slid[1.9] < slid[1.0], slid
 
 
 # ---- action noise -----------------------------------------------------------------------------------
