@@ -253,13 +253,14 @@ def test_physics_episode_goes_on_after_an_action_that_moved_nothing():
 
     # Hands up to ~10 cm off and slick boxes: strokes that miss, and boxes sliding out of reach.
     sc = scene(("o1", "sprism_a", -10, 30), ("o2", "bprism_a", 12, 45))
-    rec = run_episode(sc, 2, EpisodeOptions(seed=0, perception="truth", max_actions=4,
+    rec = run_episode(sc, 2, EpisodeOptions(seed=2, perception="truth", max_actions=4,
                                             faults=Faults(friction_range=0.6, action_noise_cm=4.0)))
     assert rec["stop_reason"] in ("goal", "budget", "no applicable action")
     assert len(rec["actions"]) <= 4 and len(rec["motor_ok_steps"]) == len(rec["actions"])
     # Under this seed (measured: seed 1 did so before the approach came from above, 2 until the
-    # whole-stroke action spaces and the goal belief of 0.8, 0 since) an
-    # action moves nothing by more than 5 mm, and the loop goes on.
+    # whole-stroke action spaces and the goal belief of 0.8, 0 until the level tap palm of issue 7's
+    # session 17, 2 since: its first, second and last actions) an action moves nothing by more than
+    # 5 mm, and the loop goes on.
     truths = [s["truth"] for s in rec["steps"]]
     idle = [i for i in range(len(truths) - 1)
             if max(np.hypot(truths[i + 1][k][0] - truths[i][k][0], truths[i + 1][k][1] - truths[i][k][1])
