@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from relaff_drake.catalogue import (MIN_HUE_SEPARATION_DEG, MIN_SEGMENTABLE_SATURATION, MIN_SEGMENTABLE_VALUE,
-                                    hue_distance)
+                                    hue_distance, segmentable)
 
 MAX_HUE_TOL_DEG = 12.0     # widest hue band accepted around an object's hue
 MIN_SATURATION = 0.35      # the table and the background are below this
@@ -43,10 +43,10 @@ def colour_classes(colours: dict[str, tuple[float, float, float]]) -> dict[str, 
     """
     hues = {}
     for oid, rgb in colours.items():
-        h, s, v = colorsys.rgb_to_hsv(*rgb)
-        if s < MIN_SEGMENTABLE_SATURATION or v < MIN_SEGMENTABLE_VALUE:
+        if not segmentable(rgb):
             raise ValueError(f"object {oid!r}: colour {list(rgb)} is too grey or dark to segment (needs HSV "
                              f"saturation >= {MIN_SEGMENTABLE_SATURATION} and value >= {MIN_SEGMENTABLE_VALUE})")
+        h, s, _ = colorsys.rgb_to_hsv(*rgb)
         hues[oid] = (h * 360.0, s)
     classes = {}
     for oid, (h, s) in hues.items():

@@ -51,6 +51,13 @@ MIN_SEGMENTABLE_VALUE = 0.2
 MIN_HUE_SEPARATION_DEG = 8.0
 
 
+def segmentable(rgb) -> bool:
+    """Whether colour segmentation can find an object of this RGB colour: HSV saturation and value
+    at least MIN_SEGMENTABLE_SATURATION and MIN_SEGMENTABLE_VALUE."""
+    _, sat, val = colorsys.rgb_to_hsv(*rgb)
+    return sat >= MIN_SEGMENTABLE_SATURATION and val >= MIN_SEGMENTABLE_VALUE
+
+
 def hue_deg(rgb) -> float:
     """An RGB colour's HSV hue, degrees in [0, 360)."""
     return colorsys.rgb_to_hsv(*rgb)[0] * 360.0

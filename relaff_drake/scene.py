@@ -19,7 +19,7 @@ import numpy as np
 from relaff_drake.errors import UserError
 from relaff_drake.catalogue import (CATALOGUE, MIN_HUE_SEPARATION_DEG, MIN_SEGMENTABLE_SATURATION,
                                     MIN_SEGMENTABLE_VALUE, TABLE_X_CM, TABLE_Y_CM, hue_deg, hue_distance,
-                                    palette_color)
+                                    palette_color, segmentable)
 
 ID_PATTERN = re.compile(r"^[a-z][a-z0-9_]*$")
 GOALS = (1, 2, 3, 4)
@@ -186,8 +186,8 @@ def parse_scene(data, source: str = "<scene>") -> Scene:
                     or any(isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= 1 for v in c)):
                 raise SceneError(f"{where}: color must be a list of three numbers in [0, 1], got {c!r}")
             color = tuple(float(v) for v in c)
-            _, sat, val = colorsys.rgb_to_hsv(*color)
-            if sat < MIN_SEGMENTABLE_SATURATION or val < MIN_SEGMENTABLE_VALUE:
+            if not segmentable(color):
+                _, sat, val = colorsys.rgb_to_hsv(*color)
                 raise SceneError(f"{where}: color {c!r} is too grey or dark for colour segmentation (needs HSV "
                                  f"saturation >= {MIN_SEGMENTABLE_SATURATION} and value >= {MIN_SEGMENTABLE_VALUE}; "
                                  f"it has {sat:.2f} and {val:.2f})")
