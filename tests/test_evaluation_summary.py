@@ -94,12 +94,12 @@ def test_single_goal_rows_have_no_std():
     assert "| Two objects | 80.00 | 1.00 | 50.00 | 80.00 |" in text
 
 
-def fill_dir(path, records, config, scenes_sha256="abc"):
+def fill_dir(path, records, config, scenes_sha256="abc", git="0123abc"):
     path.mkdir(parents=True)
     (path / "run.json").write_text(json.dumps({
         "config": config, "scenes_sha256": scenes_sha256, "n_scenes": 120,
         "commands": [{"command": f"relaff eval --out {path.name}", "started_utc": "2026-12-12T14:00:00+00:00",
-                      "git": "0123abc"}],
+                      "git": git}],
         "machine": {"platform": "Linux-test", "cpu": "Test CPU", "cores": 2, "python": "3.11"}}))
     for r in records:
         append_record(path / "episodes.jsonl", r)
@@ -245,7 +245,7 @@ def test_runs_on_several_seeds_are_pooled_by_their_settings(tmp_path):
     assert "| `model` | 0 | 0123abc | 29/40 = 72.5% | 23/40 = 57.5% | 22/40 = 55.0% | 74/120 = 61.7% |" in section
     assert "| `model_seed1` | 1 | 0123abc | 40/40 = 100.0% |" in section
     # 194 of 240: p = 0.808, binomial standard error sqrt(p (1 - p) / 240) = 2.5 points
-    assert "| **pooled** | 0, 1 |  | 69/80 = 86.2% | 63/80 = 78.8% | 62/80 = 77.5% | **194/240 = 80.8%** (± 2.5) |" in section
+    assert "| **pooled** | 0, 1 | 0123abc | 69/80 = 86.2% | 63/80 = 78.8% | 62/80 = 77.5% | **194/240 = 80.8%** (± 2.5) |" in section
     assert "model_flat" not in section and "model_seed2" not in section
     # a second run of seed 0 is not pooled (its episodes would count twice); a run without a seed
     # key is seed 0 (the default), so it is such a run too
@@ -257,6 +257,11 @@ def test_runs_on_several_seeds_are_pooled_by_their_settings(tmp_path):
     section = out.read_text().split("## The same settings on several seeds\n")[1]
     assert "**194/240 = 80.8%**" in section
     assert "Not pooled, their seed being in already: `model_again` (seed 0), `model_old` (seed 0)." in section
+    # a pool of runs made by two codes says so in its code column
+    fill_dir(tmp_path / "model_seed3", records, dict(model, seed=3), git="4567def")
+    write_results_doc([tmp_path / n for n in ("model", "model_seed1", "model_seed3")], out)
+    section = out.read_text().split("## The same settings on several seeds\n")[1]
+    assert "| **pooled** | 0, 1, 3 | 0123abc, 4567def |" in section
 
 
 def test_the_perfect_world_row_comes_from_the_model_world_run_of_the_same_seed(tmp_path):

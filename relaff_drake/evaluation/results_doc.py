@@ -116,7 +116,9 @@ def _ratio(k: int, n: int) -> str:
 
 def _seeds_table(group: list[ResultDir]) -> str:
     """Goal success per seed and pooled over the seeds (counts: the scene lists are balanced, so a
-    pooled fraction is also the mean over goals), with the pooled fraction's binomial standard error."""
+    pooled fraction is also the mean over goals), with the pooled fraction's binomial standard error.
+    The pooled row's code column names every commit its runs were made at, so that a pool of two
+    codes shows as one."""
     counts = sorted({int(r["objects"]) for d in group for r in d.records})
     head = ["Run", "Seed", "Code (git)"] + [objects_label(n) for n in counts] + ["All goals"]
     rows = [[f"`{d.path.name}`", str(_config(d)["seed"]), _git(d)]
@@ -124,7 +126,8 @@ def _seeds_table(group: list[ResultDir]) -> str:
     pooled = [r for d in group for r in d.records]
     k, n = _count(pooled)
     se = 100 * (k / n * (1 - k / n) / n) ** 0.5
-    rows.append(["**pooled**", ", ".join(str(_config(d)["seed"]) for d in group), ""]
+    codes = sorted({c for d in group for c in _git(d).split(", ")})
+    rows.append(["**pooled**", ", ".join(str(_config(d)["seed"]) for d in group), ", ".join(codes)]
                 + [_ratio(*_count(pooled, c)) for c in counts] + [f"**{_ratio(k, n)}** (± {se:.1f})"])
     return _md_table(head, rows)
 
