@@ -126,6 +126,9 @@ def test_recognize_eval_command(program, tmp_path, capsys):
     assert "| ObjMain | 3 |" in capsys.readouterr().out
     data = json.loads((out / "recognition.json").read_text())
     assert len(data["trials"]) == 3 and data["command"].startswith("relaff recognize-eval --model")
+    # which code made it, as `relaff eval` records in run.json (None outside a git checkout)
+    from relaff_drake.evaluation.provenance import git_commit
+    assert "git" in data and data["git"] == git_commit()
     assert "| ObjMain and A (kind, distance) | 3 |" in (out / "recognition.md").read_text()
     assert main(["recognize-eval", "--model", str(program), "--world", "model", "--settings", "3",
                  "--objects", "4", "--samples", "100", "--candidates", "all", "--no-progress", "--workers", "2",

@@ -86,7 +86,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from relaff_drake.evaluation.provenance import machine_info
+    from relaff_drake.evaluation.provenance import git_commit, machine_info
     from relaff_drake.evaluation.recognition import (
         NoiseModel, confusion_table, generate_setting, recognition_table, run_trials, summarize_recognition,
     )
@@ -133,7 +133,8 @@ def run(args) -> int:
                    f"--perception-noise {args.perception_noise:g} --seed {args.seed} --workers {args.workers} "
                    f"--out {args.out}")
         (out / "recognition.json").write_text(json.dumps(
-            {"command": command, "machine": machine_info(), "summary": summary, "trials": records}, indent=1) + "\n")
+            {"command": command, "git": git_commit(), "machine": machine_info(), "summary": summary,
+             "trials": records}, indent=1) + "\n")
         errs = summary["object_errors"]
         (out / "recognition.md").write_text(
             f"# Action recognition, {args.objects}-object settings ({args.world} world)\n\n"

@@ -27,7 +27,8 @@ def machine_info() -> dict:
             "python": platform.python_version()}
 
 
-def _git_commit() -> str | None:
+def git_commit() -> str | None:
+    """The short commit of the code that is running, or None outside a git checkout."""
     try:
         out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                              timeout=5, cwd=Path(__file__).resolve().parent)
@@ -44,7 +45,7 @@ def record_command(out_dir: Path, argv: list[str]) -> None:
         "command": shlex.join(argv),
         "started_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "cwd": os.getcwd(),
-        "git": _git_commit(),
+        "git": git_commit(),
     })
     run["machine"] = machine_info()
     path.write_text(json.dumps(run, indent=2) + "\n")

@@ -277,6 +277,7 @@ def write_results_doc(dirs: list[str | Path], out: str | Path, argv: list[str] |
         s = data["summary"]
         parts.append(f"\n{s['recognised']} of {s['settings']} settings recognised ({s['skipped']} skipped: no "
                      f"executable candidate); {s['candidates_mean']:.1f} candidate (action, object) pairs on average.\n")
-        parts.append(f"Measured on: {_machine(data.get('machine'))}.\n\n    {data['command']}\n")
+        parts.append(f"Measured on: {_machine(data.get('machine'))}; code (git): {data.get('git') or '?'}."
+                     f"\n\n    {data['command']}\n")
     out.write_text("\n".join(parts) + "\n")
     return out
