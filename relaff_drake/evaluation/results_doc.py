@@ -72,8 +72,13 @@ def _settings_key(d: ResultDir, *leave_out: str) -> tuple:
     return json.dumps(config, sort_keys=True), d.run.get("scenes_sha256")
 
 
+def _commits(d: ResultDir) -> set[str]:
+    """The commits a run's commands were made at ("?" where one was not recorded)."""
+    return {c.get("git") or "?" for c in d.run.get("commands", [])} or {"?"}
+
+
 def _git(d: ResultDir) -> str:
-    return ", ".join(sorted({c.get("git") or "?" for c in d.run.get("commands", [])}) or ["?"])
+    return ", ".join(sorted(_commits(d)))
 
 
 def _scene_list(d: ResultDir) -> str:
@@ -126,8 +131,8 @@ def _seeds_table(group: list[ResultDir]) -> str:
     pooled = [r for d in group for r in d.records]
     k, n = _count(pooled)
     se = 100 * (k / n * (1 - k / n) / n) ** 0.5
-    codes = sorted({c for d in group for c in _git(d).split(", ")})
-    rows.append(["**pooled**", ", ".join(str(_config(d)["seed"]) for d in group), ", ".join(codes)]
+    codes = ", ".join(sorted(set().union(*map(_commits, group))))
+    rows.append(["**pooled**", ", ".join(str(_config(d)["seed"]) for d in group), codes]
                 + [_ratio(*_count(pooled, c)) for c in counts] + [f"**{_ratio(k, n)}** (± {se:.1f})"])
     return _md_table(head, rows)
 
